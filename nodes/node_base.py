@@ -1,0 +1,51 @@
+"""Shared behaviour of every Tex4D node (classic ComfyUI node protocol, no ComfyUI import).
+
+Subclasses set the usual protocol attributes. Errors of type Tex4DInputError raised
+anywhere below the node's FUNCTION are re-raised carrying the node's display name,
+so the user reads which node and which input went wrong.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from ..tex4d_core.errors import Tex4DInputError
+
+NODE_ID_PREFIX = "Tex4D"
+CATEGORY_ROOT = "Tex4D"
+
+
+class Tex4DNode:
+    DISPLAY_NAME: str = ""
+    CATEGORY = CATEGORY_ROOT
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        function_name = getattr(cls, "FUNCTION", None)
+        function = cls.__dict__.get(function_name) if function_name else None
+        if function is None or getattr(function, "_tex4d_wrapped", False):
+            return
+        display_name = cls.DISPLAY_NAME or cls.__name__
+
+        @functools.wraps(function)
+        def run(self, *args, **kwargs):
+            try:
+                return function(self, *args, **kwargs)
+            except Tex4DInputError as error:
+                if error.node is not None:
+                    raise
+                raise error.for_node(display_name) from error
+
+        run._tex4d_wrapped = True
+        setattr(cls, function_name, run)
+
+    @classmethod
+    def node_id(cls) -> str:
+        return NODE_ID_PREFIX + cls.__name__
+
+
+def register(*classes: type[Tex4DNode]) -> tuple[dict, dict]:
+    """NODE_CLASS_MAPPINGS and NODE_DISPLAY_NAME_MAPPINGS entries for `classes`."""
+    mappings = {cls.node_id(): cls for cls in classes}
+    names = {cls.node_id(): f"{cls.DISPLAY_NAME or cls.__name__} (Tex4D)" for cls in classes}
+    return mappings, names

@@ -1,0 +1,168 @@
+"""The one place where library and node code meet the host they run in.
+
+Progress, interruption, the input/output/temp folders and the torch device go
+through these functions. Inside ComfyUI they map to ComfyUI's own facilities;
+the pack's headless host installs itself with `use_host`; plain library use
+gets quiet defaults. Node and library code never ask which host they are in.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Iterator, Protocol
+
+import torch
+
+from .errors import Tex4DInterrupted
+
+
+class ProgressSink(Protocol):
+    def update(self, value: int, preview: torch.Tensor | None = None) -> None:
+        """Report absolute progress `value` of the total; `preview` is an optional [H,W,3] image in 0..1."""
+
+
+class Host(Protocol):
+    def progress(self, total: int, label: str) -> ProgressSink: ...
+    def check_interrupted(self) -> None: ...
+    def output_directory(self) -> Path: ...
+    def input_directory(self) -> Path: ...
+    def temp_directory(self) -> Path: ...
+    def torch_device(self) -> torch.device: ...
+
+
+class _SilentProgress:
+    def update(self, value: int, preview: torch.Tensor | None = None) -> None:
+        pass
+
+
+class LibraryHost:
+    """Defaults for using tex4d_core as a plain library: folders under the working directory."""
+
+    def __init__(self, root: Path | None = None):
+        self.root = Path(root) if root is not None else Path.cwd()
+
+    def progress(self, total: int, label: str) -> ProgressSink:
+        return _SilentProgress()
+
+    def check_interrupted(self) -> None:
+        pass
+
+    def output_directory(self) -> Path:
+        return self.root / "output"
+
+    def input_directory(self) -> Path:
+        return self.root / "input"
+
+    def temp_directory(self) -> Path:
+        return self.root / "temp"
+
+    def torch_device(self) -> torch.device:
+        return torch.device("cpu")
+
+
+class _ComfyProgress:
+    def __init__(self, total: int):
+        import comfy.utils
+
+        self.total = max(1, total)
+        self.bar = comfy.utils.ProgressBar(self.total)
+
+    def update(self, value: int, preview: torch.Tensor | None = None) -> None:
+        self.bar.update_absolute(value, self.total, _comfy_preview(preview) if preview is not None else None)
+
+
+def _comfy_preview(image: torch.Tensor):
+    from PIL import Image
+
+    pixels = (image.detach().clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+    return ("JPEG", Image.fromarray(pixels), 512)
+
+
+class ComfyUIHost:
+    """Maps the hooks onto a running ComfyUI (imports happen only when used)."""
+
+    def progress(self, total: int, label: str) -> ProgressSink:
+        return _ComfyProgress(total)
+
+    def check_interrupted(self) -> None:
+        import comfy.model_management
+
+        comfy.model_management.throw_exception_if_processing_interrupted()
+
+    def output_directory(self) -> Path:
+        import folder_paths
+
+        return Path(folder_paths.get_output_directory())
+
+    def input_directory(self) -> Path:
+        import folder_paths
+
+        return Path(folder_paths.get_input_directory())
+
+    def temp_directory(self) -> Path:
+        import folder_paths
+
+        return Path(folder_paths.get_temp_directory())
+
+    def torch_device(self) -> torch.device:
+        import comfy.model_management
+
+        return comfy.model_management.get_torch_device()
+
+
+_installed: list[Host] = []
+
+
+def _running_inside_comfyui() -> bool:
+    return "folder_paths" in sys.modules and "comfy.model_management" in sys.modules
+
+
+def active_host() -> Host:
+    if _installed:
+        return _installed[-1]
+    if _running_inside_comfyui():
+        return ComfyUIHost()
+    return LibraryHost()
+
+
+@contextlib.contextmanager
+def use_host(host: Host) -> Iterator[Host]:
+    """Make `host` the active host for the duration of the block (the headless host uses this)."""
+    _installed.append(host)
+    try:
+        yield host
+    finally:
+        _installed.remove(host)
+
+
+def progress(total: int, label: str) -> ProgressSink:
+    return active_host().progress(total, label)
+
+
+def check_interrupted() -> None:
+    """Raise if the user asked to stop. Call it at every step boundary of long work."""
+    active_host().check_interrupted()
+
+
+def output_directory() -> Path:
+    return active_host().output_directory()
+
+
+def input_directory() -> Path:
+    return active_host().input_directory()
+
+
+def temp_directory() -> Path:
+    return active_host().temp_directory()
+
+
+def torch_device() -> torch.device:
+    return active_host().torch_device()
+
+
+__all__ = [
+    "Host", "ProgressSink", "LibraryHost", "ComfyUIHost", "Tex4DInterrupted", "active_host", "use_host",
+    "progress", "check_interrupted", "output_directory", "input_directory", "temp_directory", "torch_device",
+]
