@@ -1,0 +1,169 @@
+"""G-buffers of a mesh sequence: per view and keyframe, what every pixel's ray hits first.
+
+The engine is open3d's RaycastingScene (Embree on the CPU, deterministic). Rays come from
+CameraRig.rays(), so perspective and orthographic rigs follow the same OpenCV conventions
+as CameraRig.project(): pixel (row i, column j) is the ray through (x, y) = (j + 0.5, i + 0.5).
+One scene is built per keyframe and all views' rays are cast through it at once.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from . import host_hooks
+from .cameras import CameraRig
+from .mesh_sequence import MeshSequence
+from .views import GBuffer
+
+# Bytes each pixel of a G-buffer holds (see GBuffer's fields).
+LEAN_BYTES_PER_PIXEL = 4 + 1  # depth float32, mask bool
+FULL_BYTES_PER_PIXEL = LEAN_BYTES_PER_PIXEL + 12 + 4 + 8 + 12  # normals, cosine, face_ids, barycentrics
+UV_BYTES_PER_PIXEL = 8
+# Transient bytes per ray while one keyframe is cast: the rays (6 float32), depth terms, and
+# open3d's answer (t_hit, geometry and primitive ids, uvs, normals), plus numpy temporaries.
+CAST_BYTES_PER_RAY = 24 + 8 + 4 + 4 + 4 + 8 + 12 + 32
+
+
+def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, full: bool, with_uv: bool) -> int:
+    """Peak bytes render_gbuffers needs: the finished buffers plus one keyframe's cast."""
+    per_pixel = FULL_BYTES_PER_PIXEL + (UV_BYTES_PER_PIXEL if with_uv else 0) if full else LEAN_BYTES_PER_PIXEL
+    pixels_per_keyframe = num_views * image_size * image_size
+    return pixels_per_keyframe * (num_keyframes * per_pixel + CAST_BYTES_PER_RAY)
+
+
+def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(N, 3) area-weighted vertex normals of one frame; zero where a vertex touches no area."""
+    corners = vertices[faces]  # (M, 3, 3)
+    face_normals = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    summed = torch.zeros_like(vertices).index_add_(0, faces.reshape(-1), face_normals.repeat_interleave(3, dim=0))
+    length = summed.norm(dim=-1, keepdim=True)
+    return torch.where(length > 0, summed / length.clamp_min(1e-30), torch.zeros_like(summed))
+
+
+def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices.detach().cpu().numpy(), dtype=np.float32)),
+        o3d.core.Tensor.from_numpy(faces_uint32),
+    )
+    return scene
+
+
+def render_gbuffers(
+    mesh: MeshSequence,
+    rig: CameraRig,
+    keyframes: Sequence[int] | torch.Tensor,
+    image_size: int,
+    full: bool = True,
+    device: torch.device | str = "cpu",
+) -> GBuffer:
+    """G-buffers (V, K, H, W, ...) of `mesh` at frames `keyframes` seen by every camera of `rig`.
+
+    full=False gives depth and mask only (the lean buffer for the RGB resolution). With
+    full=True also normals (the keyframe's interpolated vertex normals, turned to face the
+    camera), cosine, face ids, barycentrics, and uv when the mesh has UVs.
+    """
+    import open3d as o3d
+
+    frames = [int(k) for k in (keyframes.tolist() if isinstance(keyframes, torch.Tensor) else keyframes)]
+    if not frames:
+        raise ValueError("render_gbuffers needs at least one keyframe")
+    num_views, num_keyframes, size = rig.num_views, len(frames), int(image_size)
+    faces = mesh.faces.detach().cpu().long()
+    faces_uint32 = np.ascontiguousarray(faces.numpy(), dtype=np.uint32)
+
+    origins, directions = rig.rays(size)  # (V, H, W, 3)
+    rays = o3d.core.Tensor.from_numpy(torch.cat([origins, directions], dim=-1).reshape(-1, 6).numpy())
+    forward = rig.rotations()[:, 2][:, None, None]
+    # camera z of origin + t * direction = depth_offset + t * depth_rate
+    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1).reshape(-1)
+    depth_rate = (directions * forward).sum(-1).reshape(-1)
+    flat_directions = directions.reshape(-1, 3)
+
+    shape = (num_keyframes, num_views * size * size)
+    depth = torch.zeros(shape, dtype=torch.float32)
+    mask = torch.zeros(shape, dtype=torch.bool)
+    if full:
+        normals = torch.zeros(shape + (3,), dtype=torch.float32)
+        cosine = torch.zeros(shape, dtype=torch.float32)
+        face_ids = torch.full(shape, -1, dtype=torch.int64)
+        barycentrics = torch.zeros(shape + (3,), dtype=torch.float32)
+        uv = torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None
+
+    progress = host_hooks.progress(num_keyframes, "G-buffers")
+    for k, frame in enumerate(frames):
+        host_hooks.check_interrupted()
+        frame_vertices = mesh.vertices[frame].detach().cpu().float()
+        hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(rays)
+        t_hit = torch.from_numpy(hit["t_hit"].numpy())
+        foreground = torch.isfinite(t_hit)
+        pixels = foreground.nonzero()[:, 0]
+        t = t_hit[pixels]
+        mask[k] = foreground
+        depth[k, pixels] = depth_offset[pixels] + t * depth_rate[pixels]
+        if full:
+            hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64))[pixels]
+            hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy())[pixels]
+            weights = torch.stack([1 - hit_uv[:, 0] - hit_uv[:, 1], hit_uv[:, 0], hit_uv[:, 1]], dim=-1)
+            corners = faces[hit_faces]  # (P, 3)
+            smooth = (vertex_normals(frame_vertices, faces)[corners] * weights[..., None]).sum(1)
+            length = smooth.norm(dim=-1, keepdim=True)
+            # Where the interpolated normal vanishes (opposite normals meeting), use the face's own.
+            geometric = torch.from_numpy(hit["primitive_normals"].numpy())[pixels]
+            normal = torch.where(length > 1e-6, smooth / length.clamp_min(1e-30), geometric)
+            towards_camera = -flat_directions[pixels]
+            facing = (normal * towards_camera).sum(-1)
+            normal = torch.where(facing[:, None] < 0, -normal, normal)
+            face_ids[k, pixels] = hit_faces
+            barycentrics[k, pixels] = weights
+            normals[k, pixels] = normal
+            cosine[k, pixels] = facing.abs().clamp(0, 1)
+            if uv is not None:
+                uv[k, pixels] = (mesh.uvs.detach().cpu().float()[corners] * weights[..., None]).sum(1)
+        progress.update(k + 1)
+
+    def arrange(tensor: torch.Tensor | None) -> torch.Tensor | None:
+        """(K, V*H*W, ...) -> (V, K, H, W, ...) on the requested device."""
+        if tensor is None:
+            return None
+        tensor = tensor.reshape(num_keyframes, num_views, size, size, *tensor.shape[2:]).transpose(0, 1)
+        return tensor.contiguous().to(device)
+
+    if not full:
+        return GBuffer(image_size=size, depth=arrange(depth), mask=arrange(mask))
+    return GBuffer(
+        image_size=size,
+        depth=arrange(depth),
+        mask=arrange(mask),
+        normals=arrange(normals),
+        cosine=arrange(cosine),
+        face_ids=arrange(face_ids),
+        barycentrics=arrange(barycentrics),
+        uv=arrange(uv),
+    )
+
+
+def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1) -> torch.Tensor:
+    """(V, K, H, W) depth and mask -> ComfyUI IMAGE (V*K, H, W, 3), view-major, in the depth
+    ControlNet convention: inverse depth, near = white, background 0.
+
+    Each view is normalised over its foreground in all its keyframes (so its video does not
+    flicker): the nearest point is 1, the farthest `far_level`, which keeps the far side of
+    the object distinct from the background.
+    """
+    num_views, num_keyframes, height, width = depth.shape
+    inverse = torch.where(mask, 1.0 / depth.clamp_min(1e-12), torch.zeros_like(depth)).reshape(num_views, -1)
+    flat_mask = mask.reshape(num_views, -1)
+    near = torch.where(flat_mask, inverse, torch.full_like(inverse, -torch.inf)).amax(dim=1, keepdim=True)
+    far = torch.where(flat_mask, inverse, torch.full_like(inverse, torch.inf)).amin(dim=1, keepdim=True)
+    span = near - far
+    has_depth_range = torch.isfinite(span) & (span > 0)
+    fraction = torch.where(has_depth_range, (inverse - far) / torch.where(has_depth_range, span, 1.0), 1.0)
+    value = torch.where(flat_mask, far_level + (1.0 - far_level) * fraction.clamp(0, 1), 0.0)
+    image = value.reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)
+    return image.float().contiguous()
