@@ -1,0 +1,49 @@
+"""Encoding float images (H, W, 3) in 0..1 as 8-bit PNG/JPEG files or bytes."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import torch
+
+# ComfyUI's own savers use level 4: much faster than the default 6 for a few percent of size.
+PNG_COMPRESS_LEVEL = 4
+IMAGE_FORMATS = {"png": ("PNG", "image/png"), "jpeg": ("JPEG", "image/jpeg")}
+
+
+def to_uint8(image: torch.Tensor) -> np.ndarray:
+    """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded."""
+    if image.dim() != 3 or image.shape[-1] != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got {tuple(image.shape)}")
+    return (image.detach().float().clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+
+
+def _pil_image(image: torch.Tensor):
+    from PIL import Image
+
+    return Image.fromarray(to_uint8(image), mode="RGB")
+
+
+def save_png(path: Path, image: torch.Tensor, text: dict[str, str] | None = None) -> None:
+    """Write an RGB PNG; `text` entries become tEXt chunks (ComfyUI's workflow metadata)."""
+    from PIL.PngImagePlugin import PngInfo
+
+    info = PngInfo()
+    for key, value in (text or {}).items():
+        info.add_text(key, value)
+    _pil_image(image).save(path, format="PNG", pnginfo=info, compress_level=PNG_COMPRESS_LEVEL)
+
+
+def encode_image(image: torch.Tensor, image_format: str = "png", jpeg_quality: int = 92) -> tuple[bytes, str]:
+    """The encoded file bytes and their MIME type."""
+    if image_format not in IMAGE_FORMATS:
+        raise ValueError(f"image_format must be one of {tuple(IMAGE_FORMATS)}, got {image_format!r}")
+    pil_format, mime_type = IMAGE_FORMATS[image_format]
+    buffer = io.BytesIO()
+    if pil_format == "PNG":
+        _pil_image(image).save(buffer, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
+    else:
+        _pil_image(image).save(buffer, format="JPEG", quality=jpeg_quality)
+    return buffer.getvalue(), mime_type
