@@ -1,0 +1,136 @@
+"""Texture nodes: bake decoded views into keyframe UV textures, interpolate them into one texture
+per frame (lazily), and turn a range of those frames into an IMAGE batch for ComfyUI's nodes."""
+
+from __future__ import annotations
+
+import torch
+
+from ..tex4d_core import host_hooks
+from ..tex4d_core.bake import bake_keyframe_textures
+from ..tex4d_core.errors import Tex4DInputError
+from ..tex4d_core.texture_sequence import AFTER_LAST_MODES, TextureSequence
+from .node_base import Tex4DNode, register
+
+CATEGORY = "Tex4D/texture"
+VIEWS_TOOLTIP = "The views from RenderDepthViews that the sampler ran on."
+
+
+class BakeUVTextures(Tex4DNode):
+    DISPLAY_NAME = "Bake UV Textures"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "Projects the decoded RGB views back onto the mesh: one UV texture per keyframe. Each texel takes the "
+        "cos^alpha-weighted mean of the views that see it (occlusion-tested); texels a keyframe does not see take "
+        "the nearest keyframe's value; texels no keyframe sees are filled smoothly, and the gutters between UV "
+        "charts take the colour of the nearest chart. Coverage: 1 = seen in this keyframe, 0.5 = taken from "
+        "another keyframe, 0 = filled (or off the charts)."
+    )
+    FUNCTION = "bake"
+    RETURN_TYPES = ("IMAGE", "MASK")
+    RETURN_NAMES = ("textures", "coverage")
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "views": ("TEX4D_VIEWS", {"tooltip": VIEWS_TOOLTIP}),
+                "images": ("IMAGE", {"tooltip": "The sampler's decoded views: views x keyframes images, view-major, at the views' RGB resolution."}),
+                "texture_size": ("INT", {"default": 1536, "min": 64, "max": 4096, "step": 8, "tooltip": "Side of the square UV textures in texels (the paper uses 1536)."}),
+                "alpha": ("FLOAT", {"default": 6.0, "min": 0.0, "max": 32.0, "step": 0.5, "tooltip": "Exponent of the cos(view angle) weights: higher trusts head-on views more; 0 is a plain mean."}),
+            }
+        }
+
+    def bake(self, views, images, texture_size, alpha):
+        return bake_keyframe_textures(views, images, int(texture_size), float(alpha))
+
+
+class InterpolateTextures(Tex4DNode):
+    DISPLAY_NAME = "Interpolate Textures"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "One texture per frame of the whole mesh sequence, blended linearly between the two keyframes around it "
+        "(a keyframe's frame is exactly its own texture). Frames are made only when a later node asks for them, "
+        "so a long sequence costs no more memory than its keyframes."
+    )
+    FUNCTION = "interpolate"
+    RETURN_TYPES = ("TEX4D_TEXTURE_SEQUENCE",)
+    RETURN_NAMES = ("texture_sequence",)
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "keyframe_textures": ("IMAGE", {"tooltip": "One square UV texture per keyframe, in keyframe order (from BakeUVTextures)."}),
+                "views": ("TEX4D_VIEWS", {"tooltip": "The views the textures were baked from: they give the keyframes' frame numbers and the frame count."}),
+                "after_last": (list(AFTER_LAST_MODES), {"default": "hold", "tooltip": "Frames after the last keyframe: hold its texture, or continue the last change (clamped to 0..1)."}),
+            }
+        }
+
+    def interpolate(self, keyframe_textures, views, after_last):
+        textures = keyframe_textures
+        if textures.dim() != 4 or textures.shape[-1] != 3 or textures.shape[1] != textures.shape[2]:
+            raise Tex4DInputError(
+                "keyframe_textures", f"expected square textures [K, S, S, 3], got shape {tuple(textures.shape)}.",
+                "Connect the 'textures' output of BakeUVTextures.",
+            )
+        if textures.shape[0] != views.num_keyframes:
+            raise Tex4DInputError(
+                "keyframe_textures", f"has {textures.shape[0]} textures, but the views have {views.num_keyframes} keyframes.",
+                "Connect the textures baked from these same views (one per keyframe, not per view or per frame).",
+            )
+        sequence = TextureSequence(
+            keyframe_textures=textures.float(),
+            keyframe_indices=views.keyframes.long(),
+            num_frames=views.mesh.num_frames,
+            after_last=after_last,
+        )
+        return (sequence,)
+
+
+class TextureSequenceToImages(Tex4DNode):
+    DISPLAY_NAME = "Texture Sequence to Images"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "Makes frames of a texture sequence into an ordinary IMAGE batch, for ComfyUI's own image and video nodes. "
+        "Memory: every frame is held at once, S x S x 3 float32 each (27 MB at 1536, 192 MB at 4096; 72 frames at "
+        "1536 are 2 GB). Take a range with start/count; batches above max_megabytes are refused. To write files, "
+        "the Tex4D export nodes read the sequence frame by frame instead."
+    )
+    FUNCTION = "to_images"
+    RETURN_TYPES = ("IMAGE",)
+    RETURN_NAMES = ("frames",)
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "texture_sequence": ("TEX4D_TEXTURE_SEQUENCE", {"tooltip": "One UV texture per frame (from InterpolateTextures)."}),
+                "start": ("INT", {"default": 0, "min": 0, "max": 1_000_000, "tooltip": "First frame to output (0 is the sequence's first frame)."}),
+                "count": ("INT", {"default": 0, "min": 0, "max": 1_000_000, "tooltip": "How many frames to output; 0 means all frames from start on. Counts past the end stop at the last frame."}),
+                "max_megabytes": ("INT", {"default": 4096, "min": 1, "max": 1_000_000, "tooltip": "Refuse to make a batch larger than this (float32 frames)."}),
+            }
+        }
+
+    def to_images(self, texture_sequence, start, count, max_megabytes):
+        sequence: TextureSequence = texture_sequence
+        if not 0 <= start < sequence.num_frames:
+            raise Tex4DInputError("start", f"is {start}, but the sequence has frames 0..{sequence.num_frames - 1}.", "Choose a start inside the sequence.")
+        stop = sequence.num_frames if count == 0 else min(sequence.num_frames, start + count)
+        size = sequence.texture_size
+        megabytes = (stop - start) * size * size * 3 * 4 / 2**20
+        if megabytes > max_megabytes:
+            raise Tex4DInputError(
+                "count",
+                f"{stop - start} frames of {size}x{size} make {megabytes:.0f} MB, above max_megabytes ({max_megabytes}).",
+                "Lower count (take the frames in several ranges), raise max_megabytes if the memory is there, or save with the Tex4D export nodes.",
+            )
+        frames = torch.empty(stop - start, size, size, 3, dtype=torch.float32)
+        progress = host_hooks.progress(stop - start, "Texture frames")
+        for i, texture in enumerate(sequence.frames(start, stop)):
+            host_hooks.check_interrupted()
+            frames[i] = texture
+            progress.update(i + 1)
+        return (frames,)
+
+
+NODE_CLASS_MAPPINGS, NODE_DISPLAY_NAME_MAPPINGS = register(BakeUVTextures, InterpolateTextures, TextureSequenceToImages)
