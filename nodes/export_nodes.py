@@ -1,0 +1,239 @@
+"""Output nodes: texture image sequences, textured mesh files, the animated GLB, preview
+frames and the preview video. Files go to the host's output folder and never overwrite."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..tex4d_core import host_hooks
+from ..tex4d_core.animated_glb_export import save_animated_glb
+from ..tex4d_core.errors import Tex4DInputError
+from ..tex4d_core.export_metadata import comfy_metadata
+from ..tex4d_core.glb_export import DEFAULT_MAX_MORPH_TARGETS, INTERPOLATIONS
+from ..tex4d_core.image_files import IMAGE_FORMATS
+from ..tex4d_core.mesh_frames_export import FRAME_FORMATS, save_textured_mesh_frames
+from ..tex4d_core.preview_render import PREVIEW_AZIMUTHS, PREVIEW_ELEVATIONS, preview_rig, render_preview
+from ..tex4d_core.texture_sequence_export import MESH_FORMATS, save_texture_sequence, texture_file_name
+from ..tex4d_core.video_export import save_mp4
+from .node_base import Tex4DNode, register
+
+CATEGORY = "Tex4D/export"
+HIDDEN_METADATA = {"prompt": "PROMPT", "extra_pnginfo": "EXTRA_PNGINFO"}
+
+TEXTURE_SEQUENCE_INPUT = ("TEX4D_TEXTURE_SEQUENCE", {"tooltip": "One UV texture per frame (from InterpolateTextures)."})
+MESH_SEQUENCE_INPUT = ("TEX4D_MESH_SEQUENCE", {"tooltip": "The animated mesh with the UV layout the textures were baked for."})
+UNDO_NORMALISATION_INPUT = (
+    "BOOLEAN",
+    {"default": True, "tooltip": "Write positions in the source file's units and placement (undo the loader's centring and scaling)."},
+)
+
+
+def _prefix_input(default: str) -> tuple:
+    return ("STRING", {"default": default, "tooltip": "Path and name under ComfyUI's output folder; a counter _00001_ is appended."})
+
+
+def output_entry(path: Path) -> dict:
+    """ComfyUI's {"filename", "subfolder", "type": "output"} for a file under the output folder."""
+    relative = Path(path).resolve().relative_to(host_hooks.output_directory().resolve())
+    subfolder = relative.parent.as_posix()
+    return {"filename": relative.name, "subfolder": "" if subfolder == "." else subfolder, "type": "output"}
+
+
+def parse_angles(text: str, input_name: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(part) for part in text.replace(";", ",").split(",") if part.strip())
+    except ValueError:
+        values = ()
+    if not values:
+        raise Tex4DInputError(input_name, f"'{text}' is not a list of angles in degrees.", "Write numbers separated by commas, e.g. '0, 45'.")
+    return values
+
+
+def parse_colour(text: str, input_name: str) -> tuple[float, float, float]:
+    digits = text.strip().lstrip("#")
+    if len(digits) != 6 or any(c not in "0123456789abcdefABCDEF" for c in digits):
+        raise Tex4DInputError(input_name, f"'{text}' is not a colour.", "Write it as #RRGGBB, e.g. #ffffff for white.")
+    return tuple(int(digits[i:i + 2], 16) / 255 for i in (0, 2, 4))
+
+
+class SaveTextureSequence(Tex4DNode):
+    DISPLAY_NAME = "Save Texture Sequence"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "Saves a folder for Blender's Image Sequence texture: texture_0001.png ... (one per frame), the rest-pose mesh "
+        "with UVs (OBJ or GLB), the animation as shape keys (animation.glb) and a README.txt on wiring it up."
+    )
+    FUNCTION = "save"
+    OUTPUT_NODE = True
+    RETURN_TYPES = ()
+    RETURN_NAMES = ()
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "texture_sequence": TEXTURE_SEQUENCE_INPUT,
+                "mesh_sequence": MESH_SEQUENCE_INPUT,
+                "filename_prefix": _prefix_input("Tex4D/texture"),
+                "mesh_format": (list(MESH_FORMATS), {"default": "obj", "tooltip": "File format of the rest-pose mesh beside the textures."}),
+                "undo_normalisation": UNDO_NORMALISATION_INPUT,
+            },
+            "hidden": dict(HIDDEN_METADATA),
+        }
+
+    def save(self, texture_sequence, mesh_sequence, filename_prefix, mesh_format, undo_normalisation, prompt=None, extra_pnginfo=None):
+        folder = save_texture_sequence(
+            host_hooks.output_directory(), filename_prefix, texture_sequence, mesh_sequence, mesh_format,
+            undo_normalisation, comfy_metadata(prompt, extra_pnginfo),
+        )
+        return {"ui": {"images": [output_entry(folder / texture_file_name(0))]}}
+
+
+class SaveTexturedMeshFrames(Tex4DNode):
+    DISPLAY_NAME = "Save Textured Mesh Frames"
+    CATEGORY = CATEGORY
+    DESCRIPTION = "Saves every frame as its own textured mesh in a new folder: frame_0001.glb ... (texture embedded) or OBJ + MTL + PNG."
+    FUNCTION = "save"
+    OUTPUT_NODE = True
+    RETURN_TYPES = ()
+    RETURN_NAMES = ()
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "texture_sequence": TEXTURE_SEQUENCE_INPUT,
+                "mesh_sequence": MESH_SEQUENCE_INPUT,
+                "filename_prefix": _prefix_input("Tex4D/mesh_frames"),
+                "format": (list(FRAME_FORMATS), {"default": "glb", "tooltip": "glb: one file per frame; obj: .obj + .mtl + .png per frame."}),
+                "undo_normalisation": UNDO_NORMALISATION_INPUT,
+            },
+            "hidden": dict(HIDDEN_METADATA),
+        }
+
+    def save(self, texture_sequence, mesh_sequence, filename_prefix, format, undo_normalisation, prompt=None, extra_pnginfo=None):
+        folder, names = save_textured_mesh_frames(
+            host_hooks.output_directory(), filename_prefix, texture_sequence, mesh_sequence, format,
+            undo_normalisation, comfy_metadata(prompt, extra_pnginfo),
+        )
+        return {"ui": {"3d": [output_entry(folder / name) for name in names]}}
+
+
+class SaveAnimatedGLB(Tex4DNode):
+    DISPLAY_NAME = "Save Animated GLB"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "Saves the textured animation as one GLB that plays in browsers (three.js, model-viewer), Blender and ComfyUI's "
+        "Preview 3D: the motion as morph targets, the keyframe textures switched per frame (glTF has no animated "
+        "textures, so each frame shows the keyframe texture nearest to it). Connect model_file to Preview 3D."
+    )
+    FUNCTION = "save"
+    OUTPUT_NODE = True
+    RETURN_TYPES = ("STRING",)
+    RETURN_NAMES = ("model_file",)
+    OUTPUT_TOOLTIPS = ("The GLB's path relative to the output folder, as ComfyUI's Preview 3D node takes it.",)
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "mesh_sequence": MESH_SEQUENCE_INPUT,
+                "texture_sequence": TEXTURE_SEQUENCE_INPUT,
+                "filename_prefix": _prefix_input("Tex4D/animated"),
+                "interpolation": (list(INTERPOLATIONS), {"default": "LINEAR", "tooltip": "LINEAR blends the shape between frames; STEP shows each frame as it is."}),
+                "max_morph_targets": ("INT", {
+                    "default": DEFAULT_MAX_MORPH_TARGETS, "min": 0, "max": 4096,
+                    "tooltip": "0 = one morph target per frame. Longer sequences keep this many evenly spaced frames "
+                               "(LINEAR fills the frames between); web viewers handle about 100 reliably.",
+                }),
+                "texture_format": (list(IMAGE_FORMATS), {"default": "jpeg", "tooltip": "jpeg keeps the file small; png is lossless."}),
+                "undo_normalisation": UNDO_NORMALISATION_INPUT,
+            },
+            "hidden": dict(HIDDEN_METADATA),
+        }
+
+    def save(self, mesh_sequence, texture_sequence, filename_prefix, interpolation, max_morph_targets, texture_format,
+             undo_normalisation, prompt=None, extra_pnginfo=None):
+        path = save_animated_glb(
+            host_hooks.output_directory(), filename_prefix, mesh_sequence, texture_sequence,
+            undo_normalisation=undo_normalisation, metadata=comfy_metadata(prompt, extra_pnginfo),
+            interpolation=interpolation, max_morph_targets=max_morph_targets, image_format=texture_format,
+        )
+        entry = output_entry(path)
+        model_file = f"{entry['subfolder']}/{entry['filename']}" if entry["subfolder"] else entry["filename"]
+        return {"ui": {"3d": [entry]}, "result": (model_file,)}
+
+
+class RenderPreview(Tex4DNode):
+    DISPLAY_NAME = "Render Preview"
+    CATEGORY = CATEGORY
+    DESCRIPTION = (
+        "Renders the textured animation on the CPU from a few cameras framed on the whole animation (Lambert shading "
+        "plus ambient). One IMAGE per frame with the views side by side, left to right in the order given; fps is the mesh's."
+    )
+    FUNCTION = "render"
+    RETURN_TYPES = ("IMAGE", "FLOAT")
+    RETURN_NAMES = ("frames", "fps")
+    OUTPUT_TOOLTIPS = ("Frames [F, H, views * W, 3].", "The mesh sequence's frame rate, for a video node.")
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "mesh_sequence": MESH_SEQUENCE_INPUT,
+                "texture_sequence": TEXTURE_SEQUENCE_INPUT,
+                "image_size": ("INT", {"default": 512, "min": 32, "max": 4096, "step": 8, "tooltip": "Width and height of each view in pixels."}),
+                "azimuths": ("STRING", {"default": ", ".join(f"{a:g}" for a in PREVIEW_AZIMUTHS),
+                                        "tooltip": "Camera azimuths in degrees, comma separated (0 = front, 90 = from +x)."}),
+                "elevations": ("STRING", {"default": ", ".join(f"{e:g}" for e in PREVIEW_ELEVATIONS),
+                                          "tooltip": "Camera elevations in degrees, one per azimuth (or one for all)."}),
+                "fov": ("FLOAT", {"default": 40.0, "min": 5.0, "max": 120.0, "step": 1.0, "tooltip": "Field of view in degrees."}),
+                "background": ("STRING", {"default": "#ffffff", "tooltip": "Background colour as #RRGGBB."}),
+                "light_strength": ("FLOAT", {"default": 0.6, "min": 0.0, "max": 1.0, "step": 0.05,
+                                             "tooltip": "0 shows the plain texture; 1 is full Lambert shading with no ambient."}),
+            },
+        }
+
+    def render(self, mesh_sequence, texture_sequence, image_size, azimuths, elevations, fov, background, light_strength):
+        azimuth_list, elevation_list = parse_angles(azimuths, "azimuths"), parse_angles(elevations, "elevations")
+        if len(elevation_list) == 1:
+            elevation_list = elevation_list * len(azimuth_list)
+        if len(elevation_list) != len(azimuth_list):
+            raise Tex4DInputError("elevations", f"has {len(elevation_list)} values for {len(azimuth_list)} azimuths.",
+                                  "Give one elevation per azimuth, or a single one for all.")
+        rig = preview_rig(mesh_sequence, azimuth_list, elevation_list, fov)
+        frames = render_preview(mesh_sequence, texture_sequence, rig, image_size, parse_colour(background, "background"), light_strength)
+        return (frames, float(mesh_sequence.fps))
+
+
+class SavePreviewVideo(Tex4DNode):
+    DISPLAY_NAME = "Save Preview Video"
+    CATEGORY = CATEGORY
+    DESCRIPTION = "Saves IMAGE frames as an H.264 MP4 (yuv420p) that plays in browsers and in this node."
+    FUNCTION = "save"
+    OUTPUT_NODE = True
+    RETURN_TYPES = ()
+    RETURN_NAMES = ()
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {
+                "images": ("IMAGE", {"tooltip": "The frames in order, e.g. from Render Preview."}),
+                "fps": ("FLOAT", {"default": 24.0, "min": 0.1, "max": 240.0, "step": 0.1, "tooltip": "Frames per second (Render Preview outputs the mesh's)."}),
+                "filename_prefix": _prefix_input("Tex4D/preview"),
+            },
+        }
+
+    def save(self, images, fps, filename_prefix):
+        if images.dim() != 4 or images.shape[-1] != 3 or images.shape[0] < 1:
+            raise Tex4DInputError("images", f"has shape {tuple(images.shape)}.", "Connect RGB IMAGE frames [F, H, W, 3].")
+        if not fps > 0:
+            raise Tex4DInputError("fps", f"{fps} is not a frame rate.", "Use a positive number such as 24.")
+        path = save_mp4(host_hooks.output_directory(), filename_prefix, images, fps)
+        return {"ui": {"images": [output_entry(path)], "animated": (True,)}}
+
+
+NODE_CLASS_MAPPINGS, NODE_DISPLAY_NAME_MAPPINGS = register(
+    SaveTextureSequence, SaveTexturedMeshFrames, SaveAnimatedGLB, RenderPreview, SavePreviewVideo
+)

@@ -1,0 +1,83 @@
+"""The export nodes as ComfyUI loads them (the pack imported by path), run under the headless host."""
+
+import json
+
+import imageio
+import pytest
+import torch
+from PIL import Image
+
+from tests.export_test_data import two_key_textures, waving_grid
+from tests.gltf_validation import assert_valid_gltf
+from tex4d_host.headless_host import HeadlessHost
+from tex4d_host.pack_loader import load_pack
+
+PROMPT = {"5": {"class_type": "Tex4DSaveAnimatedGLB", "inputs": {}}}
+EXTRA = {"workflow": {"nodes": [{"id": 5}], "links": []}}
+
+
+@pytest.fixture(scope="module")
+def nodes():
+    return load_pack().node_class_mappings
+
+
+@pytest.fixture
+def output_dir(tmp_path):
+    with HeadlessHost(output_dir=tmp_path / "output", temp_dir=tmp_path / "temp").active():
+        yield tmp_path / "output"
+
+
+def test_export_nodes_are_registered_as_output_nodes_with_tooltips(nodes):
+    for name in ("SaveTextureSequence", "SaveTexturedMeshFrames", "SaveAnimatedGLB", "RenderPreview", "SavePreviewVideo"):
+        cls = nodes[f"Tex4D{name}"]
+        assert cls.CATEGORY == "Tex4D/export"
+        assert getattr(cls, "OUTPUT_NODE", False) is (name != "RenderPreview")
+        for spec in cls.INPUT_TYPES()["required"].values():
+            assert spec[1]["tooltip"]
+
+
+def test_save_animated_glb_reports_the_file_like_comfyui_and_feeds_preview3d(nodes, output_dir):
+    result = nodes["Tex4DSaveAnimatedGLB"]().save(
+        waving_grid(frames=4), two_key_textures(4), "Tex4D/anim", "LINEAR", 96, "jpeg", True, prompt=PROMPT, extra_pnginfo=EXTRA
+    )
+    assert result["ui"]["3d"] == [{"filename": "anim_00001_.glb", "subfolder": "Tex4D", "type": "output"}]
+    assert result["result"] == ("Tex4D/anim_00001_.glb",)  # Preview3D's model_file: relative to the output folder
+    report = assert_valid_gltf(output_dir / "Tex4D" / "anim_00001_.glb")
+    assert report["info"]["animationCount"] == 1
+
+
+def test_save_texture_sequence_shows_the_first_texture_and_embeds_the_workflow(nodes, output_dir):
+    result = nodes["Tex4DSaveTextureSequence"]().save(
+        two_key_textures(3), waving_grid(frames=3), "Tex4D/texture", "glb", False, prompt=PROMPT, extra_pnginfo=EXTRA
+    )
+    entry = result["ui"]["images"][0]
+    assert entry == {"filename": "texture_0001.png", "subfolder": "Tex4D/texture_00001_", "type": "output"}
+    image = Image.open(output_dir / entry["subfolder"] / entry["filename"])
+    assert json.loads(image.text["workflow"]) == EXTRA["workflow"] and json.loads(image.text["prompt"]) == PROMPT
+
+
+def test_save_textured_mesh_frames_lists_every_frame(nodes, output_dir):
+    result = nodes["Tex4DSaveTexturedMeshFrames"]().save(two_key_textures(3), waving_grid(frames=3), "Tex4D/frames", "obj", True)
+    assert [e["filename"] for e in result["ui"]["3d"]] == ["frame_0001.obj", "frame_0002.obj", "frame_0003.obj"]
+    assert all((output_dir / e["subfolder"] / e["filename"]).is_file() for e in result["ui"]["3d"])
+
+
+def test_render_preview_then_save_video_like_comfyui_save_video(nodes, output_dir):
+    frames, fps = nodes["Tex4DRenderPreview"]().render(waving_grid(frames=3), two_key_textures(3), 32, "0, 45", "10", 40.0, "#202020", 0.6)
+    assert frames.shape == (3, 32, 64, 3) and fps == 12.0
+    torch.testing.assert_close(frames[0, 0, 0], torch.full((3,), 0x20 / 255))
+
+    result = nodes["Tex4DSavePreviewVideo"]().save(frames, fps, "Tex4D/preview")
+    assert result["ui"]["animated"] == (True,)
+    entry = result["ui"]["images"][0]
+    assert entry == {"filename": "preview_00001_.mp4", "subfolder": "Tex4D", "type": "output"}
+    assert sum(1 for _ in imageio.get_reader(output_dir / "Tex4D" / entry["filename"], format="FFMPEG")) == 3
+
+
+@pytest.mark.parametrize(
+    "azimuths, elevations, background, fragment",
+    [("front", "0", "#ffffff", "'azimuths'"), ("0, 45", "0, 10, 20", "#ffffff", "'elevations'"), ("0", "0", "white", "'background'")],
+)
+def test_render_preview_names_the_bad_input(nodes, output_dir, azimuths, elevations, background, fragment):
+    with pytest.raises(ValueError, match=f"Render Preview: input {fragment}"):
+        nodes["Tex4DRenderPreview"]().render(waving_grid(frames=2), two_key_textures(2), 32, azimuths, elevations, 40.0, background, 0.5)
