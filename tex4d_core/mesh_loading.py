@@ -72,6 +72,46 @@ def resolve_mesh_path(text: str | Path) -> str:
     return str(host_hooks.input_directory() / candidate)
 
 
+def input_mesh_files(subfolder: str = "3d") -> list[str]:
+    """Loadable files under the input folder's `subfolder` (recursively), relative to the input
+    folder with forward slashes, as ComfyUI's Load3D lists them. Never raises."""
+    root = host_hooks.input_directory()
+    try:
+        found = [p for p in (root / subfolder).rglob("*") if p.suffix.lower() in LOADABLE_EXTENSIONS and p.is_file()
+                 and not p.name.lower().endswith("_faces.npy") and p.name.lower() != "faces.npy"]
+    except OSError:
+        return []
+    return sorted((p.relative_to(root).as_posix() for p in found), key=natural_sort_key)
+
+
+def source_fingerprint(path: str | Path) -> str:
+    """Changes whenever the file(s) `path` names change (names, sizes, modification times)."""
+    text = str(path).strip()
+    if is_demo(text) or not text:
+        return text
+    resolved = resolve_mesh_path(text)
+    location = Path(resolved)
+    if _is_glob(resolved) and not location.exists():
+        files = [Path(f) for f in glob.glob(resolved)]
+    elif location.is_dir():
+        try:
+            files = list(location.iterdir())
+        except OSError:
+            files = []
+    else:
+        files = [location]
+        if location.suffix.lower() == ".gltf" or location.suffix.lower() == ".npy":
+            files += [f for f in location.parent.glob(location.stem + "*") if f != location]  # .bin / faces beside it
+    stamps = []
+    for file in sorted(files, key=natural_sort_key):
+        try:
+            status = file.stat()
+            stamps.append(f"{file}:{status.st_size}:{status.st_mtime_ns}")
+        except OSError:
+            stamps.append(f"{file}:missing")
+    return resolved + "|" + "|".join(stamps)
+
+
 def load_mesh_sequence(
     path: str | Path,
     *,
