@@ -1,0 +1,17 @@
+"""What the toy nodes did, so tests can tell whether a node ran (and with what)."""
+
+CALLS: list[tuple[str, dict]] = []
+STATE = {"version": 1}  # what ToyVersioned.IS_CHANGED reports
+
+
+def record(node: str, **inputs) -> None:
+    CALLS.append((node, inputs))
+
+
+def names() -> list[str]:
+    return [node for node, _ in CALLS]
+
+
+def reset() -> None:
+    CALLS.clear()
+    STATE["version"] = 1

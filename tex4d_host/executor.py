@@ -1,0 +1,123 @@
+"""Running a validated prompt: the nodes the output nodes need, upstream first, each once, reusing the cache."""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Protocol
+
+import torch
+
+from .errors import NodeExecutionError, WorkflowInterrupted
+from .execution_cache import ExecutionCache, node_keys
+from .node_call import HiddenContext, call_arguments, interpret_return
+from .prompt_graph import execution_order
+from .validation import ValidatedPrompt
+
+
+class ExecutionObserver(Protocol):
+    def node_started(self, index: int, total: int, node_id: str, class_type: str) -> None: ...
+    def node_finished(self, index: int, total: int, node_id: str, class_type: str, seconds: float, cached: bool) -> None: ...
+
+
+class _Unobserved:
+    def node_started(self, index, total, node_id, class_type) -> None:
+        pass
+
+    def node_finished(self, index, total, node_id, class_type, seconds, cached) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    outputs: dict[str, tuple]  # node id -> the node's output values
+    ui: dict[str, dict]  # node id -> its "ui" result, for nodes that returned one
+    executed: tuple[str, ...]  # nodes that ran, in order
+    cached: tuple[str, ...]  # nodes whose earlier result was reused
+
+
+def is_interruption(error: BaseException) -> bool:
+    """Ctrl-C, or Tex4DInterrupted from any copy of tex4d_core (a pack loaded by path has its own copy)."""
+    return isinstance(error, KeyboardInterrupt) or any(klass.__name__ == "Tex4DInterrupted" for klass in type(error).__mro__)
+
+
+def _message(error: BaseException) -> str:
+    if any(klass.__name__ == "Tex4DInputError" for klass in type(error).__mro__):
+        return str(error)  # already names the node and the input
+    return f"{type(error).__name__}: {error}"
+
+
+def execute_prompt(
+    validated: ValidatedPrompt,
+    classes: Mapping[str, type],
+    *,
+    cache: ExecutionCache,
+    observer: ExecutionObserver | None = None,
+    before_node: Callable[[], None] | None = None,
+    extra_pnginfo: Any = None,
+) -> ExecutionResult:
+    """Run `validated` (which must have no problems). Raises NodeExecutionError or WorkflowInterrupted."""
+    if not validated.ok:
+        raise ValueError("execute_prompt needs a prompt that passed validation")
+    observer = observer or _Unobserved()
+    prompt = validated.prompt
+    order = execution_order(prompt, validated.output_ids)
+    hidden = HiddenContext(prompt, extra_pnginfo)
+    node_classes = {node_id: classes[prompt[node_id]["class_type"]] for node_id in order}
+    keys = node_keys(prompt, order, classes, hidden)
+    cache.start_prompt(keys, node_classes)
+
+    outputs: dict[str, tuple] = {}
+    ui: dict[str, dict] = {}
+    executed: list[str] = []
+    reused: list[str] = []
+    total = len(order)
+    with torch.inference_mode():
+        for index, node_id in enumerate(order, start=1):
+            cls = node_classes[node_id]
+            class_type = prompt[node_id]["class_type"]
+            result = cache.lookup(keys[node_id])
+            if result is not None:
+                reused.append(node_id)
+                observer.node_finished(index, total, node_id, class_type, 0.0, True)
+            else:
+                _check_before(before_node, node_id, class_type, executed + reused)
+                observer.node_started(index, total, node_id, class_type)
+                started = time.perf_counter()
+                result = _run_node(node_id, prompt[node_id], cls, outputs, hidden, cache, executed + reused)
+                cache.store(keys[node_id], result)
+                executed.append(node_id)
+                observer.node_finished(index, total, node_id, class_type, time.perf_counter() - started, False)
+            outputs[node_id] = result.outputs
+            if result.ui is not None:
+                ui[node_id] = result.ui
+    return ExecutionResult(outputs, ui, tuple(executed), tuple(reused))
+
+
+def _check_before(before_node, node_id, class_type, completed) -> None:
+    """The host's step boundary between nodes (ComfyUI checks for interruption here too)."""
+    if before_node is None:
+        return
+    try:
+        before_node()
+    except BaseException as error:
+        if is_interruption(error):
+            raise WorkflowInterrupted(node_id, class_type, tuple(completed), was_running=False) from None
+        raise
+
+
+def _run_node(node_id, node, cls, outputs, hidden, cache, completed):
+    class_type = node["class_type"]
+    try:
+        obj = cache.node_object(node_id, cls)
+        arguments = call_arguments(node_id, node, cls, outputs, hidden)
+        return interpret_return(cls, getattr(obj, cls.FUNCTION)(**arguments))
+    except BaseException as error:
+        if is_interruption(error):
+            raise WorkflowInterrupted(node_id, class_type, tuple(completed)) from None
+        if not isinstance(error, Exception):
+            raise
+        raise NodeExecutionError(
+            node_id, class_type, _message(error), type(error).__name__, traceback.format_exc()
+        ) from error

@@ -1,0 +1,112 @@
+"""The host that tex4d_core.host_hooks talks to when a workflow runs headless.
+
+Folders come from options, progress goes to a console, and interruption is a flag
+that Ctrl-C or `request_interrupt()` sets. A pack loaded by path carries its own
+copy of tex4d_core (under the pack's module name), so while active the host is
+installed into every copy of host_hooks, including copies imported mid-run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Iterator
+
+import torch
+
+import tex4d_core.host_hooks  # noqa: F401  (the plain copy, used by library code outside any pack)
+
+from .interruption import InterruptFlag, ctrl_c_requests
+from .progress_display import ConsoleProgress
+
+HOST_HOOKS_MODULE = "tex4d_core.host_hooks"
+
+
+class _Silent:
+    def update(self, value: int, preview=None) -> None:
+        pass
+
+
+def _host_hook_copies() -> list:
+    return [
+        module for name, module in list(sys.modules.items())
+        if (name == HOST_HOOKS_MODULE or name.endswith("." + HOST_HOOKS_MODULE)) and hasattr(module, "use_host")
+    ]
+
+
+class HeadlessHost:
+    def __init__(
+        self,
+        output_dir: Path | str | None = None,
+        input_dir: Path | str | None = None,
+        temp_dir: Path | str | None = None,
+        *,
+        device: str | torch.device | None = None,
+        console: ConsoleProgress | None = None,
+    ):
+        cwd = Path.cwd()
+        self.output_dir = Path(output_dir) if output_dir is not None else cwd / "output"
+        self.input_dir = Path(input_dir) if input_dir is not None else cwd / "input"
+        self.temp_dir = Path(temp_dir) if temp_dir is not None else cwd / "temp"
+        self.device = torch.device(device) if device is not None else None
+        self.console = console
+        self.interrupt = InterruptFlag()
+        self._installed: dict[int, object] = {}  # id(host_hooks copy) -> copy
+        self._stack: contextlib.ExitStack | None = None
+
+    # --- the host_hooks.Host protocol -------------------------------------------------
+    def progress(self, total: int, label: str):
+        return self.console.step_bar(total, label) if self.console is not None else _Silent()
+
+    def check_interrupted(self) -> None:
+        self.interrupt.raise_if_requested()
+
+    def output_directory(self) -> Path:
+        return self.output_dir
+
+    def input_directory(self) -> Path:
+        return self.input_dir
+
+    def temp_directory(self) -> Path:
+        return self.temp_dir
+
+    def torch_device(self) -> torch.device:
+        if self.device is not None:
+            return self.device
+        return torch.device("cuda") if torch.cuda.is_available() else torch.device("cpu")
+
+    # --- running ----------------------------------------------------------------------
+    def request_interrupt(self) -> None:
+        """Ask the run to stop at the next step boundary (what Ctrl-C does)."""
+        self.interrupt.request()
+
+    def before_node(self) -> None:
+        """The executor's boundary between nodes: stop if asked, and reach host_hooks copies imported meanwhile."""
+        self._install_into_new_copies()
+        self.check_interrupted()
+
+    def _install_into_new_copies(self) -> None:
+        if self._stack is None:
+            return
+        for module in _host_hook_copies():
+            if id(module) not in self._installed:
+                self._installed[id(module)] = module
+                self._stack.enter_context(module.use_host(self))
+
+    @contextlib.contextmanager
+    def active(self, *, handle_ctrl_c: bool = False) -> Iterator["HeadlessHost"]:
+        """Make this the host of every tex4d_core copy for the block; optionally let Ctrl-C interrupt."""
+        self.interrupt.clear()
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        self.temp_dir.mkdir(parents=True, exist_ok=True)
+        with contextlib.ExitStack() as stack:
+            self._stack, self._installed = stack, {}
+            try:
+                self._install_into_new_copies()
+                if handle_ctrl_c:
+                    notify = self.console.line if self.console is not None else (lambda text: print(text, file=sys.stderr))
+                    stack.enter_context(ctrl_c_requests(self.interrupt, notify))
+                yield self
+            finally:
+                self._stack, self._installed = None, {}

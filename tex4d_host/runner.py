@@ -1,0 +1,131 @@
+"""The Python API: validate or run a saved workflow (UI or API format) with a custom-node pack."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import WorkflowFileError, WorkflowValidationError
+from .execution_cache import ExecutionCache
+from .executor import execute_prompt
+from .headless_host import HeadlessHost
+from .overrides import apply_overrides
+from .pack_loader import LoadedPack, load_pack
+from .progress_display import ConsoleProgress
+from .validation import ValidatedPrompt, validate_prompt
+from .workflow_format import is_ui_format, to_api_prompt
+from .written_files import new_or_changed, snapshot, ui_files
+
+PROCESS_CACHE = ExecutionCache()  # results reused by later runs in this process (ComfyUI keeps one too)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    prompt: dict  # the API-format prompt that ran
+    outputs: dict[str, tuple]  # node id -> output values
+    ui: dict[str, dict]  # node id -> its ui result ({"images": [{"filename", "subfolder", "type"}], ...})
+    executed: tuple[str, ...]  # nodes that ran
+    cached: tuple[str, ...]  # nodes whose earlier result was reused
+    files_written: tuple[Path, ...]  # files new or changed in the output folder during this run
+    ui_files: tuple[tuple[str, Path], ...]  # (node id, path) named by the ui results (cached nodes repeat theirs)
+
+
+@dataclass(frozen=True)
+class PreparedWorkflow:
+    validated: ValidatedPrompt
+    extra_pnginfo: dict | None
+    pack: LoadedPack
+
+
+def load_workflow(source: Mapping | Path | str) -> Mapping:
+    """A workflow dict from a dict or a JSON file path."""
+    if isinstance(source, Mapping):
+        return source
+    path = Path(source)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise WorkflowFileError(f"Workflow file {path} does not exist.") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise WorkflowFileError(f"Cannot read workflow file {path}: {error}") from None
+    except json.JSONDecodeError as error:
+        raise WorkflowFileError(f"Workflow file {path} is not valid JSON: {error}") from None
+
+
+def _pack(pack: LoadedPack | Path | str | None) -> LoadedPack:
+    return pack if isinstance(pack, LoadedPack) else load_pack(pack)
+
+
+def prepare_workflow(
+    workflow: Mapping | Path | str,
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    overrides_are_text: bool = False,
+    pack: LoadedPack | Path | str | None = None,
+) -> PreparedWorkflow:
+    """Load, convert to the API format, apply overrides and validate (nothing runs)."""
+    data = load_workflow(workflow)
+    loaded = _pack(pack)
+    classes = loaded.node_class_mappings
+    prompt = to_api_prompt(data, classes, loaded.display_names)
+    if overrides:
+        prompt = apply_overrides(prompt, classes, overrides, from_text=overrides_are_text)
+    extra_pnginfo = {"workflow": data} if is_ui_format(data) else None
+    return PreparedWorkflow(validate_prompt(prompt, classes), extra_pnginfo, loaded)
+
+
+def validate_workflow(
+    workflow: Mapping | Path | str, *, overrides: Mapping[str, Any] | None = None, pack: LoadedPack | Path | str | None = None
+) -> ValidatedPrompt:
+    """Every problem of the workflow (`.problems`, empty when it would run); nothing runs."""
+    return prepare_workflow(workflow, overrides=overrides, pack=pack).validated
+
+
+def run_workflow(
+    workflow: Mapping | Path | str,
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    output_dir: Path | str | None = None,
+    input_dir: Path | str | None = None,
+    temp_dir: Path | str | None = None,
+    pack: LoadedPack | Path | str | None = None,
+    host: HeadlessHost | None = None,
+    cache: ExecutionCache | None = None,
+    console: ConsoleProgress | None = None,
+    overrides_are_text: bool = False,
+    handle_ctrl_c: bool = False,
+) -> RunResult:
+    """Validate and run a workflow headless.
+
+    `overrides` maps "NODE.INPUT" (NODE: id, title or class type) to a value. Folders default
+    to ./output, ./input, ./temp; or pass a prepared `host`. Raises WorkflowValidationError
+    (nothing ran), NodeExecutionError or WorkflowInterrupted.
+    """
+    if host is not None and (output_dir, input_dir, temp_dir, console) != (None, None, None, None):
+        raise TypeError("pass either a host or folders/console, not both")
+    prepared = prepare_workflow(workflow, overrides=overrides, overrides_are_text=overrides_are_text, pack=pack)
+    if not prepared.validated.ok:
+        raise WorkflowValidationError(prepared.validated.problems)
+    host = host or HeadlessHost(output_dir, input_dir, temp_dir, console=console)
+    before = snapshot(host.output_dir)
+    with host.active(handle_ctrl_c=handle_ctrl_c):
+        result = execute_prompt(
+            prepared.validated,
+            prepared.pack.node_class_mappings,
+            cache=cache if cache is not None else PROCESS_CACHE,
+            observer=host.console,
+            before_node=host.before_node,
+            extra_pnginfo=prepared.extra_pnginfo,
+        )
+    listed = ui_files(result.ui, {"output": host.output_dir, "input": host.input_dir, "temp": host.temp_dir})
+    return RunResult(
+        prompt=prepared.validated.prompt,
+        outputs=result.outputs,
+        ui=result.ui,
+        executed=result.executed,
+        cached=result.cached,
+        files_written=tuple(new_or_changed(before, snapshot(host.output_dir))),
+        ui_files=tuple(listed),
+    )

@@ -1,0 +1,229 @@
+"""ComfyUI's two workflow formats, and converting the UI format to the API format as the frontend does.
+
+API format ("prompt"): {node_id: {"class_type": ..., "inputs": {name: value | [node_id, slot]}}}.
+UI format (what "Save" writes): {"nodes": [...], "links": [...], "groups": [...], ...}, where each
+node stores its widget values positionally in "widgets_values" and its sockets in "inputs".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from .errors import WorkflowFileError, WorkflowFormatError
+from .node_specs import input_specs, types_compatible
+
+MODE_NEVER = 2  # muted: the node and everything that needs it are left out
+MODE_BYPASS = 4  # the node's inputs are passed through to its outputs by type
+
+REROUTE = "Reroute"
+PRIMITIVE = "PrimitiveNode"
+NOTES = frozenset({"Note", "MarkdownNote"})
+
+
+def is_api_format(data: Any) -> bool:
+    return (
+        isinstance(data, Mapping)
+        and bool(data)
+        and all(isinstance(node, Mapping) and "class_type" in node for node in data.values())
+    )
+
+
+def is_ui_format(data: Any) -> bool:
+    return isinstance(data, Mapping) and isinstance(data.get("nodes"), list) and "links" in data
+
+
+def to_api_prompt(data: Any, classes: Mapping[str, type], display_names: Mapping[str, str] | None = None) -> dict:
+    """The API-format prompt for a workflow in either format (API input is copied as is)."""
+    if is_api_format(data):
+        return {str(node_id): _api_node(node) for node_id, node in data.items()}
+    if is_ui_format(data):
+        return ui_to_api(data, classes, display_names or {})
+    raise WorkflowFileError(
+        "This is not a ComfyUI workflow: expected the UI format (with 'nodes' and 'links', as saved by Save) "
+        "or the API format ({id: {'class_type': ..., 'inputs': ...}}, as saved by Save (API Format))."
+    )
+
+
+def _api_node(node: Mapping) -> dict:
+    """A copy of an API-format node, with link origins as strings (ComfyUI's node ids are strings)."""
+    inputs = {}
+    for name, value in (node.get("inputs") or {}).items():
+        if isinstance(value, list) and len(value) == 2 and isinstance(value[0], int) and isinstance(value[1], int):
+            value = [str(value[0]), value[1]]
+        inputs[name] = value
+    return {**node, "inputs": inputs}
+
+
+@dataclass(frozen=True)
+class _Link:
+    origin_id: str
+    origin_slot: int
+
+
+@dataclass(frozen=True)
+class _Value:
+    value: Any
+
+
+_REMOVED = object()  # the input came from a muted node: drop it, as the frontend does
+
+
+def _link_table(raw_links) -> dict[int, _Link]:
+    table = {}
+    for link in raw_links or []:
+        if isinstance(link, Mapping):
+            link_id, origin_id, origin_slot = link.get("id"), link.get("origin_id"), link.get("origin_slot")
+        elif isinstance(link, (list, tuple)) and len(link) >= 3:
+            link_id, origin_id, origin_slot = link[0], link[1], link[2]
+        else:
+            raise WorkflowFormatError(f"Malformed link entry {link!r} in the workflow's 'links'.")
+        if link_id is None or origin_id is None or origin_slot is None:
+            raise WorkflowFormatError(f"Malformed link entry {link!r} in the workflow's 'links'.")
+        table[int(link_id)] = _Link(str(origin_id), int(origin_slot))
+    return table
+
+
+class _UIGraph:
+    def __init__(self, workflow: Mapping, classes: Mapping[str, type], display_names: Mapping[str, str]):
+        self.classes = classes
+        self.display_names = display_names
+        self.nodes = {str(node["id"]): node for node in workflow["nodes"]}
+        self.links = _link_table(workflow.get("links"))
+        subgraphs = (workflow.get("definitions") or {}).get("subgraphs") or []
+        self.subgraph_ids = {str(subgraph.get("id")) for subgraph in subgraphs}
+
+    def check_supported(self, node: Mapping) -> None:
+        node_type = str(node.get("type"))
+        if node_type in self.subgraph_ids:
+            raise WorkflowFormatError(
+                f"Node #{node['id']} is a subgraph; the headless host runs flat graphs only. "
+                "In ComfyUI, right-click it and choose 'Unpack Subgraph', then save again."
+            )
+        if node_type.startswith(("workflow>", "workflow/")):
+            raise WorkflowFormatError(
+                f"Node #{node['id']} is a legacy group node ({node_type}); the headless host runs flat graphs only. "
+                "In ComfyUI, right-click it and choose 'Convert to nodes', then save again."
+            )
+
+    def resolve(self, link_id: int, wanted_type: str, seen: frozenset = frozenset()):
+        """Where an input linked by `link_id` really gets its data: a node output, a value, removed, or nothing."""
+        if link_id in seen:
+            raise WorkflowFormatError(f"Link {link_id} loops back on itself through reroutes or bypassed nodes.")
+        seen = seen | {link_id}
+        link = self.links.get(int(link_id))
+        if link is None:
+            raise WorkflowFormatError(f"Link {link_id} is used by a node but missing from the workflow's 'links'.")
+        origin = self.nodes.get(link.origin_id)
+        if origin is None:
+            raise WorkflowFormatError(f"Link {link_id} starts at node #{link.origin_id}, which is not in the workflow.")
+        origin_type = origin.get("type")
+        if origin_type == PRIMITIVE:
+            values = origin.get("widgets_values") or []
+            return _Value(values[0]) if values else None
+        if origin_type == REROUTE:
+            return self._follow_input(origin, 0, wanted_type, seen)
+        mode = origin.get("mode", 0)
+        if mode == MODE_NEVER:
+            return _REMOVED
+        if mode == MODE_BYPASS:
+            slot = _bypass_input_slot(origin, link.origin_slot, wanted_type)
+            return None if slot is None else self._follow_input(origin, slot, wanted_type, seen)
+        return link
+
+    def _follow_input(self, node: Mapping, slot: int, wanted_type: str, seen: frozenset):
+        inputs = node.get("inputs") or []
+        if slot >= len(inputs) or inputs[slot].get("link") is None:
+            return None
+        return self.resolve(inputs[slot]["link"], wanted_type, seen)
+
+    def convert_node(self, node: Mapping) -> dict:
+        class_type = str(node.get("type"))
+        cls = self.classes.get(class_type)
+        inputs: dict[str, Any] = _widget_inputs_or_none(node, cls)
+        for slot in node.get("inputs") or []:
+            name, link_id = slot.get("name"), slot.get("link")
+            if not name or link_id is None:
+                continue
+            source = self.resolve(link_id, str(slot.get("type", "*")))
+            if source is _REMOVED:
+                inputs.pop(name, None)
+            elif isinstance(source, _Link):
+                inputs[name] = [source.origin_id, source.origin_slot]
+            elif isinstance(source, _Value):
+                inputs[name] = _wrap_list(source.value)
+        title = node.get("title") or self.display_names.get(class_type) or class_type
+        return {"class_type": class_type, "inputs": inputs, "_meta": {"title": title}}
+
+
+def _bypass_input_slot(node: Mapping, output_slot: int, wanted_type: str) -> int | None:
+    """The input a bypassed node passes to output `output_slot`: same index if its type fits, else the first that fits."""
+    inputs = node.get("inputs") or []
+    if not inputs:
+        return None
+    if wanted_type in ("*", ""):
+        return output_slot if output_slot < len(inputs) else 0
+    outputs = node.get("outputs") or []
+    output_type = str(outputs[output_slot].get("type", "*")) if output_slot < len(outputs) else "*"
+
+    def fits(slot: Mapping) -> bool:
+        slot_type = str(slot.get("type", "*"))
+        return types_compatible(slot_type, output_type) and types_compatible(slot_type, wanted_type)
+
+    if output_slot < len(inputs) and fits(inputs[output_slot]):
+        return output_slot
+    for index, slot in enumerate(inputs):
+        if str(slot.get("type")) == wanted_type:
+            return index
+    for index, slot in enumerate(inputs):
+        if fits(slot):
+            return index
+    return None
+
+
+def _wrap_list(value: Any) -> Any:
+    """Lists mean links in the API format, so list values travel as {"__value__": [...]} (the frontend's rule)."""
+    return {"__value__": value} if isinstance(value, list) else value
+
+
+def _widget_inputs_or_none(node: Mapping, cls: type | None) -> dict[str, Any]:
+    """Widget values by name; none for unknown classes or a failing INPUT_TYPES (validation reports both)."""
+    if cls is None:
+        return {}
+    try:
+        return dict(_widget_inputs(node, cls))
+    except Exception:
+        return {}
+
+
+def _widget_inputs(node: Mapping, cls: type):
+    """(name, value) for the node's widgets, in the frontend's widget order."""
+    stored = node.get("widgets_values")
+    if isinstance(stored, Mapping):
+        for spec in input_specs(cls):
+            if spec.is_widget and spec.name in stored:
+                yield spec.name, _wrap_list(stored[spec.name])
+        return
+    values = list(stored or [])
+    position = 0
+    for spec in input_specs(cls):
+        if not spec.is_widget:
+            continue
+        if position >= len(values):
+            return
+        yield spec.name, _wrap_list(values[position])
+        position += 2 if spec.has_control_widget else 1
+
+
+def ui_to_api(workflow: Mapping, classes: Mapping[str, type], display_names: Mapping[str, str]) -> dict:
+    graph = _UIGraph(workflow, classes, display_names)
+    prompt = {}
+    for node_id, node in graph.nodes.items():
+        node_type = node.get("type")
+        if node_type in (REROUTE, PRIMITIVE) or node_type in NOTES:
+            continue
+        if node.get("mode", 0) in (MODE_NEVER, MODE_BYPASS):
+            continue
+        graph.check_supported(node)
+        prompt[node_id] = graph.convert_node(node)
+    return prompt
