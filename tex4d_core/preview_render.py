@@ -17,13 +17,15 @@ import torch.nn.functional as F
 from . import host_hooks
 from .cameras import CameraRig, framed_rig
 from .export_geometry import require_uvs
-from .gbuffer import render_gbuffers
+from .gbuffer import estimate_gbuffer_bytes, render_gbuffers
 from .mesh_sequence import MeshSequence
 from .texture_sequence import TextureSequence
 from .texture_sequence_export import check_matching_lengths
 
 PREVIEW_AZIMUTHS = (0.0, 45.0)  # front and three-quarter view
 PREVIEW_ELEVATIONS = (0.0, 20.0)
+# G-buffers are cast for several frames at once (the rays are built once per call) within this budget.
+GBUFFER_CHUNK_BYTES = 512 * 2**20
 
 
 def preview_rig(
@@ -77,14 +79,20 @@ def render_preview(
     require_uvs(mesh)
     background_colour = torch.tensor(tuple(background), dtype=torch.float32)
     lights = light_directions(rig)
+    per_frame = estimate_gbuffer_bytes(rig.num_views, 1, image_size, full=True, with_uv=True)
+    chunk = max(1, GBUFFER_CHUNK_BYTES // per_frame)
     frames = torch.empty(mesh.num_frames, image_size, rig.num_views * image_size, 3)
     progress = host_hooks.progress(mesh.num_frames, "Rendering preview")
-    for frame, texture in enumerate(textures.frames()):
+    for start in range(0, mesh.num_frames, chunk):
         host_hooks.check_interrupted()
-        gbuffer = render_gbuffers(mesh, rig, [frame], image_size, full=True)
-        views = shade_frame(
-            gbuffer.mask[:, 0], gbuffer.normals[:, 0], gbuffer.uv[:, 0], texture, lights, background_colour, light_strength
-        )
-        frames[frame] = views.permute(1, 0, 2, 3).reshape(image_size, -1, 3)
-        progress.update(frame + 1, frames[frame])
+        chunk_frames = list(range(start, min(start + chunk, mesh.num_frames)))
+        gbuffer = render_gbuffers(mesh, rig, chunk_frames, image_size, full=True)
+        for k, frame in enumerate(chunk_frames):
+            host_hooks.check_interrupted()
+            views = shade_frame(
+                gbuffer.mask[:, k], gbuffer.normals[:, k], gbuffer.uv[:, k], textures.frame(frame), lights,
+                background_colour, light_strength,
+            )
+            frames[frame] = views.permute(1, 0, 2, 3).reshape(image_size, -1, 3)
+            progress.update(frame + 1, frames[frame])
     return frames

@@ -41,32 +41,36 @@ def check_matching_lengths(textures: TextureSequence, mesh: MeshSequence) -> Non
 
 def blender_readme(mesh: MeshSequence, mesh_file: str) -> str:
     frames = mesh.num_frames
+    importer = "Wavefront (.obj)" if mesh_file.endswith(".obj") else "glTF 2.0 (.glb/.gltf)"
+    files = [
+        (f"texture_0001.png ... {texture_file_name(frames - 1)}", "one UV texture per frame (frame 1 = texture_0001.png)"),
+        (mesh_file + (" + mesh.mtl" if mesh_file.endswith(".obj") else ""), "the rest pose with UVs; its material uses texture_0001.png"),
+        ("animation.glb", f"the animation as shape keys frame_0001 ... frame_{frames:04d} (same UVs and texture)"),
+    ]
+    width = max(len(name) for name, _ in files) + 2
+    listing = "\n".join(f"  {name:<{width}}{what}" for name, what in files)
     return f"""Tex4D texture sequence: {frames} frames of '{mesh.name}' at {mesh.fps:g} fps
-==========================================================================
 
 Files
-  texture_0001.png ... {texture_file_name(frames - 1)}   one UV texture per frame (frame 1 = texture_0001)
-  {mesh_file:<36} the rest pose with UVs, its material uses texture_0001.png
-  animation.glb                          the animation as shape keys frame_0001 ... frame_{frames:04d}
-                                         (same UVs, same texture)
+{listing}
 
 Wiring it in Blender
   1. Output Properties > Format > Frame Rate: set {mesh.fps:g} fps BEFORE importing, so that
      shape-key frames and texture frames line up (the glTF importer converts seconds to
      frames at the scene's frame rate).
-  2. File > Import > glTF 2.0 (.glb/.gltf): animation.glb  (or File > Import > {mesh_file.split('.')[-1].upper()}: {mesh_file} for the
-     still rest pose). Keep this folder's files together: the material loads
-     texture_0001.png from beside the mesh.
+  2. File > Import > glTF 2.0 (.glb/.gltf): animation.glb (or File > Import > {importer}:
+     {mesh_file} for the still rest pose). Keep this folder's files together: the material
+     loads texture_0001.png from beside the mesh.
   3. Shading workspace: select the object, find the Image Texture node that holds
      texture_0001.png (connected to Base Color), and in its image settings set
        Source:       Image Sequence
        Frames:       {frames}
-       Start Frame:  the scene frame where the animation starts (look at the first key of the
-                     imported animation in the Timeline; shape key frame_0001 is at 100% there)
+       Start Frame:  the scene frame where the animation starts (the first key of the
+                     imported animation in the Timeline; shape key frame_0001 is at 1.0 there)
        Offset:       0
        Auto Refresh: on      (Cyclic: on if the animation loops)
-  4. Play the timeline: at every frame the shape key frame_NNNN and texture_NNNN.png are shown
-     together.
+  4. Play the timeline: at every frame the shape key frame_NNNN and texture_NNNN.png are
+     shown together.
 """
 
 
