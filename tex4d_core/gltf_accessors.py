@@ -59,19 +59,22 @@ class GltfFile:
 def open_gltf(path: str | Path, input_name: str = "path") -> GltfFile:
     """Parse a .gltf or .glb file and load every buffer it references.
 
-    Parsed files are cached by path, modification time and size (parsing the JSON with
-    pygltflib is the slow part, and a node re-runs with another clip of the same file)."""
+    Parsed documents are cached by path, modification time and size (pygltflib's parse is
+    the slow part, and a node re-runs with another clip of the same file); external buffer
+    files are read on every call."""
     path = Path(path)
     try:
         status = path.stat()
     except OSError as error:
         raise Tex4DInputError(input_name, f"cannot read {path}: {error.strerror or error}.",
                               "Check that the file exists and is readable.") from error
-    return _open_gltf_cached(str(path), status.st_mtime_ns, status.st_size, input_name)
+    document, raw_json, glb_binary = _parse_document(str(path), status.st_mtime_ns, status.st_size, input_name)
+    buffers = tuple(_load_buffer(buffer, index, glb_binary, path, input_name) for index, buffer in enumerate(document.buffers))
+    return GltfFile(document=document, raw_json=raw_json, buffers=buffers, path=path, input_name=input_name)
 
 
 @functools.lru_cache(maxsize=8)
-def _open_gltf_cached(path_text: str, modified_ns: int, size: int, input_name: str) -> GltfFile:
+def _parse_document(path_text: str, modified_ns: int, size: int, input_name: str) -> tuple[pygltflib.GLTF2, dict, bytes | None]:
     path = Path(path_text)
     try:
         data = path.read_bytes()
@@ -90,8 +93,7 @@ def _open_gltf_cached(path_text: str, modified_ns: int, size: int, input_name: s
         raise Tex4DInputError(input_name, f"{path.name} is glTF version {version or 'unknown'}, not 2.x.",
                               "Re-export it as glTF 2.0.")
     _reject_compression(document, path, input_name)
-    buffers = tuple(_load_buffer(buffer, index, glb_binary, path, input_name) for index, buffer in enumerate(document.buffers))
-    return GltfFile(document=document, raw_json=raw_json, buffers=buffers, path=path, input_name=input_name)
+    return document, raw_json, glb_binary
 
 
 def _split_container(data: bytes) -> tuple[str, bytes | None]:
