@@ -13,7 +13,7 @@ from ..tex4d_core.glb_export import DEFAULT_MAX_MORPH_TARGETS, INTERPOLATIONS
 from ..tex4d_core.image_files import IMAGE_FORMATS
 from ..tex4d_core.mesh_frames_export import FRAME_FORMATS, save_textured_mesh_frames
 from ..tex4d_core.preview_render import PREVIEW_AZIMUTHS, PREVIEW_ELEVATIONS, preview_rig, render_preview
-from ..tex4d_core.texture_sequence_export import MESH_FORMATS, save_texture_sequence, texture_file_name
+from ..tex4d_core.texture_sequence_export import ANIMATION_FILE, MESH_FORMATS, save_texture_sequence, texture_file_name
 from ..tex4d_core.video_export import save_mp4
 from .node_base import Tex4DNode, register
 
@@ -86,7 +86,7 @@ class SaveTextureSequence(Tex4DNode):
             host_hooks.output_directory(), filename_prefix, texture_sequence, mesh_sequence, mesh_format,
             undo_normalisation, comfy_metadata(prompt, extra_pnginfo),
         )
-        return {"ui": {"images": [output_entry(folder / texture_file_name(0))]}}
+        return {"ui": {"images": [output_entry(folder / texture_file_name(0))], "3d": [output_entry(folder / ANIMATION_FILE)]}}
 
 
 class SaveTexturedMeshFrames(Tex4DNode):

@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from tex4d_core.errors import Tex4DInputError
 from tex4d_core.glb_export import GlbTexture, morph_target_frames, textured_mesh_glb
 from tex4d_core.image_files import encode_image, to_uint8
 from tex4d_core.mesh_sequence import Normalisation
+from tex4d_core.texture_sequence import TextureSequence
 
 METADATA = {"prompt": json.dumps({"1": {"class_type": "X"}}), "workflow": json.dumps({"nodes": []})}
 SHIFTED = Normalisation(center=(1.0, 2.0, -3.0), scale=0.5)
@@ -117,8 +119,6 @@ def test_morph_targets_are_sampled_evenly_when_limited(tmp_path):
 def test_one_texture_needs_no_switching_and_saves_never_overwrite(tmp_path):
     mesh = waving_grid(frames=3)
     keys = quadrant_texture(8)[None]
-    from tex4d_core.texture_sequence import TextureSequence
-
     textures = TextureSequence(keys.float(), torch.tensor([1]), 3)
     first = save_animated_glb(tmp_path, "anim", mesh, textures)
     second = save_animated_glb(tmp_path, "anim", mesh, textures)
@@ -133,8 +133,6 @@ def test_bad_inputs_name_the_input(tmp_path):
     mesh = waving_grid(frames=5)
     with pytest.raises(Tex4DInputError, match="texture_sequence"):
         save_animated_glb(tmp_path, "anim", mesh, two_key_textures(4))
-    from dataclasses import replace
-
     with pytest.raises(Tex4DInputError, match="UnwrapUV"):
         save_animated_glb(tmp_path, "anim", replace(mesh, uvs=None), two_key_textures(5))
     assert not any(tmp_path.iterdir())

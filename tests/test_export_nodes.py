@@ -54,6 +54,7 @@ def test_save_texture_sequence_shows_the_first_texture_and_embeds_the_workflow(n
     assert entry == {"filename": "texture_0001.png", "subfolder": "Tex4D/texture_00001_", "type": "output"}
     image = Image.open(output_dir / entry["subfolder"] / entry["filename"])
     assert json.loads(image.text["workflow"]) == EXTRA["workflow"] and json.loads(image.text["prompt"]) == PROMPT
+    assert result["ui"]["3d"] == [{"filename": "animation.glb", "subfolder": "Tex4D/texture_00001_", "type": "output"}]
 
 
 def test_save_textured_mesh_frames_lists_every_frame(nodes, output_dir):

@@ -23,6 +23,7 @@ from .output_files import write_new_folder
 from .texture_sequence import TextureSequence
 
 MESH_FORMATS = ("obj", "glb")
+ANIMATION_FILE = "animation.glb"
 
 
 def texture_file_name(frame: int) -> str:
@@ -110,7 +111,7 @@ def save_texture_sequence(
             [GlbTexture(uri=first_texture)], [0] * mesh.num_frames, mesh.name, metadata,
             max_morph_targets=max_morph_targets,
         )
-        (folder / "animation.glb").write_bytes(animation)
+        (folder / ANIMATION_FILE).write_bytes(animation)
         (folder / "README.txt").write_text(blender_readme(mesh, mesh_file))
         progress.update(textures.num_frames + 1)
 
