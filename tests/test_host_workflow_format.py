@@ -192,3 +192,24 @@ def test_saved_ksampler_node_converts_like_comfyui():
         "seed": 156680208700286, "steps": 20, "cfg": 8, "sampler_name": "euler", "scheduler": "normal", "denoise": 1,
         "model": ["4", 0], "positive": ["5", 0], "negative": ["6", 0], "latent_image": ["7", 0],
     }
+
+
+class _ImageLoaderShape:
+    """A loader like ComfyUI's LoadImage: its image combo gets the frontend's upload button."""
+
+    RETURN_TYPES = ("IMAGE",)
+    FUNCTION = "load"
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {
+            "required": {"image": (["a.png", "b.png"], {"image_upload": True}), "mode": (["fast", "exact"],)},
+            "optional": {"strength": ("FLOAT", {"default": 1.0})},
+        }
+
+
+def test_upload_button_value_is_skipped():
+    # the upload button is appended after the required widgets and saved like LoadImage's ["example.png", "image"]
+    node = {"id": 1, "type": "Loader", "mode": 0, "inputs": [], "outputs": [], "widgets_values": ["b.png", "exact", "image", 0.5]}
+    prompt = to_api_prompt({"nodes": [node], "links": []}, {"Loader": _ImageLoaderShape}, {})
+    assert prompt["1"]["inputs"] == {"image": "b.png", "mode": "exact", "strength": 0.5}

@@ -111,3 +111,6 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(error, NodeExecutionError) and getattr(args, "traceback", False):
             print(error.traceback_text, file=sys.stderr)
         return error.exit_code
+    except KeyboardInterrupt:  # Ctrl-C while loading or validating, before any node ran
+        print("error: Interrupted before the workflow started.", file=sys.stderr)
+        return 130

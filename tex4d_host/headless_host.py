@@ -3,7 +3,8 @@
 Folders come from options, progress goes to a console, and interruption is a flag
 that Ctrl-C or `request_interrupt()` sets. A pack loaded by path carries its own
 copy of tex4d_core (under the pack's module name), so while active the host is
-installed into every copy of host_hooks, including copies imported mid-run.
+installed into every copy of host_hooks; a copy first imported during the run is
+reached at the next node boundary.
 """
 
 from __future__ import annotations

@@ -13,6 +13,10 @@ from typing import Any, Mapping
 WIDGET_TYPES = frozenset({"INT", "FLOAT", "STRING", "BOOLEAN", "COMBO"})
 # INT inputs with these names get the frontend's control_after_generate widget unless the spec says otherwise.
 LEGACY_SEED_NAMES = frozenset({"seed", "noise_seed"})
+# A required combo with one of these flags makes the frontend append an "upload" button widget after the
+# required inputs; its value is saved in widgets_values (LoadImage saves ["example.png", "image"]).
+# ("file_upload", used by 3-D loaders, adds no widget.)
+MEDIA_UPLOAD_FLAGS = ("image_upload", "video_upload", "animated_image_upload", "audio_upload")
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,30 @@ def input_specs(cls) -> list[InputSpec]:
 
 def input_spec_map(cls) -> dict[str, InputSpec]:
     return {spec.name: spec for spec in input_specs(cls)}
+
+
+def _adds_upload_button(spec: InputSpec) -> bool:
+    return spec.combo_options is not None and any(
+        spec.options.get(flag) is True for flag in MEDIA_UPLOAD_FLAGS
+    )
+
+
+def _slots(specs: list[InputSpec]) -> list[InputSpec | None]:
+    slots: list[InputSpec | None] = []
+    for spec in specs:
+        if spec.is_widget:
+            slots += [spec, None] if spec.has_control_widget else [spec]
+    return slots
+
+
+def widget_slots(cls) -> list[InputSpec | None]:
+    """What each position of a node's saved widgets_values holds: the widget input, or None for a value
+    only the frontend uses (a control_after_generate mode, an upload button)."""
+    specs = input_specs(cls)
+    required = [spec for spec in specs if spec.category == "required"]
+    optional = [spec for spec in specs if spec.category == "optional"]
+    upload_button = [None] if any(map(_adds_upload_button, required)) else []
+    return _slots(required) + upload_button + _slots(optional)
 
 
 def hidden_inputs(cls) -> dict[str, str]:

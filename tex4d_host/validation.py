@@ -61,7 +61,7 @@ def validate_prompt(prompt: Mapping[str, Mapping], classes: Mapping[str, type]) 
         elif class_type not in classes:
             problems.append(Problem(
                 node_id, class_type, None,
-                f"unknown node type '{class_type}': the custom-node pack that provides it is not loaded (use --pack).",
+                f"unknown node type '{class_type}': the custom-node pack that provides it is not loaded (give its folder with --pack, or pack= in Python).",
             ))
     output_ids = tuple(
         node_id for node_id in sorted_ids(checked)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from .errors import WorkflowFileError, WorkflowFormatError
-from .node_specs import input_specs, types_compatible
+from .node_specs import input_specs, types_compatible, widget_slots
 
 MODE_NEVER = 2  # muted: the node and everything that needs it are left out
 MODE_BYPASS = 4  # the node's inputs are passed through to its outputs by type
@@ -34,7 +34,7 @@ def is_ui_format(data: Any) -> bool:
 
 
 def to_api_prompt(data: Any, classes: Mapping[str, type], display_names: Mapping[str, str] | None = None) -> dict:
-    """The API-format prompt for a workflow in either format (API input is copied as is)."""
+    """The API-format prompt for a workflow in either format (API input is copied, link ids as strings)."""
     if is_api_format(data):
         return {str(node_id): _api_node(node) for node_id, node in data.items()}
     if is_ui_format(data):
@@ -140,7 +140,7 @@ class _UIGraph:
     def convert_node(self, node: Mapping) -> dict:
         class_type = str(node.get("type"))
         cls = self.classes.get(class_type)
-        inputs: dict[str, Any] = _widget_inputs_or_none(node, cls)
+        inputs: dict[str, Any] = _widget_values(node, cls)
         for slot in node.get("inputs") or []:
             name, link_id = slot.get("name"), slot.get("link")
             if not name or link_id is None:
@@ -186,8 +186,8 @@ def _wrap_list(value: Any) -> Any:
     return {"__value__": value} if isinstance(value, list) else value
 
 
-def _widget_inputs_or_none(node: Mapping, cls: type | None) -> dict[str, Any]:
-    """Widget values by name; none for unknown classes or a failing INPUT_TYPES (validation reports both)."""
+def _widget_values(node: Mapping, cls: type | None) -> dict[str, Any]:
+    """{input name: widget value}; empty for unknown classes or a failing INPUT_TYPES (validation reports both)."""
     if cls is None:
         return {}
     try:
@@ -197,22 +197,16 @@ def _widget_inputs_or_none(node: Mapping, cls: type | None) -> dict[str, Any]:
 
 
 def _widget_inputs(node: Mapping, cls: type):
-    """(name, value) for the node's widgets, in the frontend's widget order."""
+    """(name, value) for the node's widgets: by name if stored as a dict, else by position (frontend order)."""
     stored = node.get("widgets_values")
     if isinstance(stored, Mapping):
         for spec in input_specs(cls):
             if spec.is_widget and spec.name in stored:
                 yield spec.name, _wrap_list(stored[spec.name])
         return
-    values = list(stored or [])
-    position = 0
-    for spec in input_specs(cls):
-        if not spec.is_widget:
-            continue
-        if position >= len(values):
-            return
-        yield spec.name, _wrap_list(values[position])
-        position += 2 if spec.has_control_widget else 1
+    for spec, value in zip(widget_slots(cls), stored or []):
+        if spec is not None:
+            yield spec.name, _wrap_list(value)
 
 
 def ui_to_api(workflow: Mapping, classes: Mapping[str, type], display_names: Mapping[str, str]) -> dict:
