@@ -1,14 +1,13 @@
 """The command line: run / validate / nodes, --set, the summary and the exit codes (0, 1, 2, 130)."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
 
 import pytest
 
-from host_toy import TOY_PACK_DIR, UIWorkflow, call_log, toy  # noqa: F401  (fixtures)
+from host_toy import TOY_PACK_DIR, UIWorkflow, toy  # noqa: F401  (fixtures)
 from tex4d_host import PROCESS_CACHE
 from tex4d_host.cli import main
 
@@ -113,7 +112,7 @@ def test_exit_codes_in_process(toy, capsys, workflow_file, tmp_path):
     code, _, err = run_main(capsys, "run", not_json, "--pack", TOY_PACK_DIR)
     assert code == 2 and "is not valid JSON" in err
     code, _, err = run_main(capsys, "validate", workflow_file, "--pack", TOY_PACK_DIR, "--set", "ToyNumber.value=lots")
-    assert code == 2 and "Input 'value' takes a FLOAT; 'lots' is not one." in err
+    assert code == 2 and "Node #1 (ToyNumber): input 'value' takes a FLOAT; 'lots' is not one." in err
     # a widget-typed input fed by a link can be given a value instead
     assert run_main(capsys, "validate", workflow_file, "--pack", TOY_PACK_DIR, "--set", "2.base=1")[0] == 0
     code, _, err = run_main(capsys, "validate", workflow_file, "--pack", TOY_PACK_DIR, "--set", "2.nothing=1")

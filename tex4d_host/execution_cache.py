@@ -78,9 +78,6 @@ class ExecutionCache:
         self._results: dict[Hashable, NodeResult] = {}
         self._objects: dict[tuple[str, type], object] = {}
 
-    def __len__(self) -> int:
-        return len(self._results)
-
     def lookup(self, key: Hashable) -> NodeResult | None:
         return self._results.get(key)
 

@@ -57,12 +57,12 @@ def parse_text_value(spec: InputSpec, text: str) -> Any:
         if type_name == "FLOAT":
             return float(text.strip())
     except ValueError:
-        raise OverrideError(f"Input '{spec.name}' takes a {type_name}; '{text}' is not one.") from None
+        raise OverrideError(f"input '{spec.name}' takes a {type_name}; '{text}' is not one.") from None
     if type_name == "BOOLEAN":
         word = text.strip().lower()
         if word in _TRUE_WORDS or word in _FALSE_WORDS:
             return word in _TRUE_WORDS
-        raise OverrideError(f"Input '{spec.name}' takes true or false; '{text}' is neither.")
+        raise OverrideError(f"input '{spec.name}' takes true or false; '{text}' is neither.")
     if type_name == "COMBO":
         for choice in spec.combo_options or ():
             if str(choice) == text:
@@ -94,6 +94,9 @@ def apply_overrides(
                 f"Input '{input_name}' of node #{node_id} ({class_type}) takes a {spec.type_name} from a link; it has no value to set."
             )
         if from_text:
-            value = parse_text_value(spec, value)
+            try:
+                value = parse_text_value(spec, value)
+            except OverrideError as error:
+                raise OverrideError(f"Node #{node_id} ({class_type}): {error}") from None
         changed[node_id]["inputs"][input_name] = {"__value__": value} if isinstance(value, list) else value
     return changed
