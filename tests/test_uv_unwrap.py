@@ -227,3 +227,11 @@ def test_fox_atlas(assets_dir, private_host):
     assert 5 < result.chart_count < 100
     assert torch.equal(result.mesh.vertices[:, result.mesh.faces], fox.vertices[:, fox.faces])
     assert_valid_atlas(result.mesh.uvs, result.mesh.faces)
+
+
+def test_atlas_preview_marks_overlapping_faces_red():
+    uvs = torch.tensor([[0.1, 0.1], [0.9, 0.1], [0.1, 0.9], [0.9, 0.9]])
+    faces = torch.tensor([[0, 1, 2], [0, 1, 3]])  # the second face covers the lower half of the first
+    image = atlas_preview(uvs, faces, size=64)[0]
+    assert torch.equal(image[50, 32], torch.tensor([1.0, 0.0, 0.0]))  # near v = 0.2, inside both
+    assert not torch.equal(image[20, 12], torch.tensor([1.0, 0.0, 0.0]))  # upper left: only the first face

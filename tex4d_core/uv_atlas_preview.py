@@ -10,6 +10,7 @@ from .triangle_raster import golden_ratio_colours, rasterize_segments, rasterize
 BACKGROUND = 0.08
 EDGE_SHADE = 0.7  # triangle edges: the chart colour darkened by this factor
 BOUNDARY = 1.0  # chart boundaries: white
+OVERLAP = (1.0, 0.0, 0.0)  # texel centres inside two or more faces: red
 
 
 def _uv_corner_keys(uvs: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
@@ -36,7 +37,8 @@ def chart_ids(uvs: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
 
 def atlas_preview(uvs: torch.Tensor, faces: torch.Tensor, size: int = 512) -> torch.Tensor:
     """ComfyUI IMAGE (1, S, S, 3): each chart filled in its own colour, triangle edges darker,
-    chart boundaries white, off-chart texels near black. Row 0 is v = 1."""
+    chart boundaries white, texels that two faces overlap red, off-chart texels near black.
+    Row 0 is v = 1."""
     charts = chart_ids(uvs, faces)
     colours = golden_ratio_colours(int(charts.max()) + 1)
     image = torch.full((size * size, 3), BACKGROUND)
@@ -56,4 +58,7 @@ def atlas_preview(uvs: torch.Tensor, faces: torch.Tensor, size: int = 512) -> to
     on_boundary = uses[edge_group] == 1
     boundary = edges[on_boundary]
     image[rasterize_segments(pixel_uv[boundary[:, 0]], pixel_uv[boundary[:, 1]], size)] = BOUNDARY
+
+    inside, _, _ = rasterize_triangles(pixel_uv[faces], size, margin=1e-3)
+    image[torch.bincount(inside, minlength=size * size) > 1] = torch.tensor(OVERLAP)
     return image.reshape(1, size, size, 3).float()
