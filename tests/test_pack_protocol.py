@@ -22,6 +22,8 @@ CORE_TYPES = {
     "CLIP_VISION_OUTPUT", "STYLE_MODEL", "UPSCALE_MODEL", "SAMPLER", "SIGMAS", "NOISE", "GUIDER", "AUDIO", "VIDEO",
     "MESH", "VOXEL", "INT", "FLOAT", "STRING", "BOOLEAN", "COMBO", "*",
 }
+# Not ComfyUI's own, but the de-facto socket of the 3-D packs (a trimesh.Trimesh); our bridge nodes use it.
+THIRD_PARTY_TYPES = {"TRIMESH"}
 CATEGORIES = ("required", "optional", "hidden")
 
 
@@ -101,7 +103,7 @@ def test_type_names_are_core_or_namespaced(node_id):
     types += [t for t in cls.RETURN_TYPES if isinstance(t, str)]
     for type_list in types:
         for type_name in (part.strip() for part in type_list.split(",")):
-            assert type_name in CORE_TYPES or type_name.startswith("TEX4D_"), f"type {type_name!r} is neither ComfyUI's nor TEX4D_*"
+            assert type_name in CORE_TYPES | THIRD_PARTY_TYPES or type_name.startswith("TEX4D_"), f"type {type_name!r} is neither ComfyUI's nor TEX4D_*"
 
 
 @pytest.mark.parametrize("node_id", NODE_IDS)
