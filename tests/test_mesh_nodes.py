@@ -1,0 +1,81 @@
+import importlib
+
+import numpy as np
+import pytest
+import torch
+
+from tex4d_host import load_pack
+
+
+def _pack_core(module: str):
+    """A tex4d_core module as the loaded pack sees it (the host imports the pack under its own name)."""
+    return importlib.import_module(f"{load_pack().module_name}.tex4d_core.{module}")
+
+
+def _node_class(name: str):
+    return load_pack().node_class_mappings["Tex4D" + name]
+
+
+host_hooks = _pack_core("host_hooks")
+Tex4DInputError = _pack_core("errors").Tex4DInputError
+TETRAHEDRON = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+@pytest.fixture()
+def comfy_root(tmp_path):
+    with host_hooks.use_host(host_hooks.LibraryHost(tmp_path)):
+        yield tmp_path
+
+
+def test_the_mesh_list_is_cheap_safe_and_lists_uploads(comfy_root):
+    spec = _node_class("LoadMeshSequence").INPUT_TYPES()  # no input folder at all: still works
+    choices, options = spec["required"]["mesh"]
+    assert choices == ["demo: waving figure", "demo: bending cylinder"] and options.get("file_upload") is True
+    (comfy_root / "input" / "3d" / "walks").mkdir(parents=True)
+    (comfy_root / "input" / "3d" / "walks" / "tetra.obj").write_text(TETRAHEDRON)
+    (comfy_root / "input" / "3d" / "notes.txt").write_text("not a mesh")
+    np.save(comfy_root / "input" / "3d" / "faces.npy", np.zeros((1, 3), dtype=np.int64))
+    choices = _node_class("LoadMeshSequence").INPUT_TYPES()["required"]["mesh"][0]
+    assert choices[2:] == ["3d/walks/tetra.obj"]
+    for section in spec.values():
+        assert all("tooltip" in options for _, options in section.values())
+
+
+def test_load_uses_the_combo_or_the_path_override(comfy_root):
+    node = _node_class("LoadMeshSequence")()
+    sequence, frame_count, fps = node.load("demo: bending cylinder", "", 12.0, 0, 6, False, True)
+    assert (sequence.num_frames, frame_count, fps) == (6, 6, 12.0)
+    (comfy_root / "input" / "3d").mkdir(parents=True)
+    (comfy_root / "input" / "3d" / "tetra.obj").write_text(TETRAHEDRON)
+    from_combo, _, _ = node.load("3d/tetra.obj", "", 24.0, 0, 0, False, True)
+    from_path, _, _ = node.load("demo: waving figure", "", 24.0, 0, 0, False, True, path="3d/tetra.obj")
+    assert from_combo.num_faces == from_path.num_faces == 4 and from_path.num_frames == 1
+    assert _node_class("LoadMeshSequence").IS_CHANGED("3d/tetra.obj") != _node_class("LoadMeshSequence").IS_CHANGED("demo: waving figure")
+
+
+def test_load_errors_name_the_node_and_input(comfy_root):
+    node = _node_class("LoadMeshSequence")()
+    with pytest.raises(Tex4DInputError) as error:
+        node.load("demo: waving figure", "", 24.0, 0, 0, False, True, path="missing/walk.glb")
+    assert str(error.value).startswith("Load Mesh Sequence: input 'path': 'missing/walk.glb' does not exist")
+    with pytest.raises(Tex4DInputError) as error:
+        node.load("3d/gone.glb", "", 24.0, 0, 0, False, True)
+    assert error.value.input_name == "mesh" and error.value.node == "Load Mesh Sequence"
+
+
+def test_converters_and_info_wrap_the_core_without_touching_inputs(comfy_root):
+    sequence, _, _ = _node_class("LoadMeshSequence")().load("demo: bending cylinder", "", 24.0, 0, 4, False, True)
+    before = sequence.vertices.clone()
+    (mesh,) = _node_class("MeshSequenceToMesh")().convert(sequence, False)
+    assert mesh.vertices.shape == (4, sequence.num_vertices, 3)
+    (back,) = _node_class("MeshToMeshSequence")().convert(mesh, 24.0)
+    assert back.num_frames == 4 and torch.equal(back.faces, sequence.faces)
+    (tri,) = _node_class("MeshSequenceFrameToTrimesh")().convert(sequence, 2, True)
+    (single,) = _node_class("TrimeshToMeshSequence")().convert(tri, 24.0)
+    assert single.num_frames == 1 and single.num_vertices == sequence.num_vertices
+    (summary,) = _node_class("MeshSequenceInfo")().describe(sequence)
+    assert "frames: 4 at 24 fps" in summary and f"faces: {sequence.num_faces}" in summary and "uvs: no" in summary
+    assert torch.equal(sequence.vertices, before)
+    with pytest.raises(Tex4DInputError) as error:
+        _node_class("MeshSequenceFrameToTrimesh")().convert(sequence, 9, False)
+    assert error.value.node == "Mesh Sequence Frame to TRIMESH" and error.value.input_name == "frame"
