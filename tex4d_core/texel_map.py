@@ -1,0 +1,403 @@
+"""The operators between view pixels and UV texels, for all views and keyframes at once.
+
+Two directions, deliberately different (DESIGN.md section 5):
+- render: every foreground pixel reads the ONE texel its UV falls in (nearest lookup), so
+  rendered noise keeps its full variance, as the video model expects;
+- aggregate: every texel gathers from every view that sees its surface point, sampling the
+  view bilinearly at the point's projection and weighting views by cos^alpha. This
+  texel-centric gather fills texels that no pixel centre lands on, which pixel-to-texel
+  splatting would leave empty, and makes views meet in the same texels.
+Both are precomputed index arrays; per call they are a gather and a sparse matrix product.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from . import host_hooks
+from .cameras import CameraRig
+from .uv_raster import TexelLayout, nearest_texel_of_uv
+from .views import GBuffer, Views
+
+# A texel is hidden when the ray from the camera meets the mesh more than this fraction of the
+# mesh's bounding-box diagonal before the texel's surface point.
+OCCLUSION_TOLERANCE = 2e-3
+# A bilinear tap belongs to the texel's surface when its pixel's depth is within this many
+# pixel footprints (times 1 + tan(view angle), for the slope) of the texel's depth.
+TAP_DEPTH_FOOTPRINTS = 2.0
+MAX_SLOPE = 8.0
+
+
+@dataclass(frozen=True, eq=False)
+class ViewTexelMap:
+    """Pixel <-> texel correspondence for one image resolution, one TexelLayout, all V views and K keyframes.
+
+    A map computes its `entries`, the (keyframe, texel) rows of its state: all K * T of them
+    (entries None, the default), or only those a pixel renders plus each texel's first visible
+    keyframe (build_view_texel_map(rendered_entries_only=True)), which is all that a synced
+    sampler reads and ~10x fewer for an animated mesh. The dense methods (render, aggregate,
+    visible) take and give (K, T, ...) tensors either way; the *_entries methods work on the
+    compact (E, ...) rows and skip the dense scatter.
+    """
+
+    image_size: int
+    num_views: int
+    num_keyframes: int
+    layout: TexelLayout
+    pixel_texel: torch.Tensor | None  # (V, K, H, W) int64 compact texel id hit by each pixel (nearest lookup), -1 on background
+    # texel-centric gather, one entry per (keyframe, texel, view) where the texel's surface point is
+    # visible in that view at that keyframe; sorted by (keyframe, texel, view)
+    pair_keyframe: torch.Tensor  # (P,) int64
+    pair_texel: torch.Tensor  # (P,) int64 compact texel id
+    pair_view: torch.Tensor  # (P,) int64
+    pair_taps: torch.Tensor  # (P, 4) int64 flat pixel index into that view's (H*W) image, bilinear taps
+    pair_tap_weights: torch.Tensor  # (P, 4) float32, rows sum to 1 (taps off the texel's surface get weight 0)
+    pair_cosine: torch.Tensor  # (P,) float32 cos(surface normal, direction to camera), > 0
+    keyframe_positions: torch.Tensor  # (K,) int64 positions in views.keyframes of this map's keyframes
+    entries: torch.Tensor | None = None  # (E,) int64 increasing keyframe * T + texel rows computed; None: all
+
+    # -- dense (K, T, ...) interface --------------------------------------------------------
+
+    def render(self, texel_values: torch.Tensor, background: torch.Tensor | float = 0.0) -> torch.Tensor:
+        """(K, T, C) texel values -> (V, K, C, H, W) view images by nearest-texel lookup; background
+        elsewhere (a float, or a tensor broadcastable to (V, K, C, H, W))."""
+        expected = (self.num_keyframes, self.layout.num_texels)
+        if texel_values.dim() != 3 or tuple(texel_values.shape[:2]) != expected:
+            raise ValueError(f"expected texel values (K={expected[0]}, T={expected[1]}, C), got {tuple(texel_values.shape)}")
+        rows = texel_values.reshape(-1, texel_values.shape[-1])
+        return self.render_entries(rows if self.entries is None else rows[self.entries], background)
+
+    def aggregate(self, images: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(V, K, C, H, W) view images -> ((K, T, C) cos^alpha-weighted mean over the views that see each
+        texel, (K, T) total weight; 0 where unseen). alpha = 0 gives the plain mean.
+        A map of rendered entries only leaves its other rows at 0, as unseen."""
+        values, weight = self.aggregate_entries(images, alpha)
+        return self.to_dense(values), self.to_dense(weight[:, None])[..., 0]
+
+    def visible(self) -> torch.Tensor:
+        """(K, T) bool: texel seen by at least one view at that keyframe (M_UV^k of the paper)."""
+        return self.to_dense(self.visible_entries()[:, None])[..., 0]
+
+    def overlap(self) -> float:
+        """Fraction of visible (keyframe, texel) entries seen by two or more views."""
+        views_per_row = torch.bincount(self._pair_row, minlength=self.num_entries)
+        seen = int((views_per_row > 0).sum())
+        return float((views_per_row >= 2).sum()) / seen if seen else 0.0
+
+    # -- compact (E, ...) interface ---------------------------------------------------------
+
+    @property
+    def num_entries(self) -> int:
+        return self.num_keyframes * self.layout.num_texels if self.entries is None else int(self.entries.numel())
+
+    @property
+    def entry_keyframe(self) -> torch.Tensor:
+        """(E,) keyframe of each entry (non-decreasing)."""
+        return self._entry_rows // self.layout.num_texels
+
+    @property
+    def entry_texel(self) -> torch.Tensor:
+        """(E,) compact texel id of each entry."""
+        return self._entry_rows % self.layout.num_texels
+
+    def render_entries(self, values: torch.Tensor, background: torch.Tensor | float = 0.0) -> torch.Tensor:
+        """(E, C) entry values -> (V, K, C, H, W) view images, as render()."""
+        if self.pixel_texel is None:
+            raise ValueError(
+                "this ViewTexelMap has no pixel-to-texel lookup: it was built from a G-buffer without uv "
+                "(e.g. the lean RGB one). Build it from views.latent to render."
+            )
+        if values.dim() != 2 or values.shape[0] != self.num_entries:
+            raise ValueError(f"expected entry values (E={self.num_entries}, C), got {tuple(values.shape)}")
+        V, K, size, C = self.num_views, self.num_keyframes, self.image_size, values.shape[1]
+        flat_background = isinstance(background, (int, float))
+        # Channel-first table with one extra column, which the background pixels read.
+        table = torch.cat([values.t(), values.new_full((C, 1), float(background) if flat_background else 0.0)], dim=1)
+        images = table.index_select(1, self._render_source).reshape(C, V, K, size, size).permute(1, 2, 0, 3, 4)
+        if flat_background:
+            return images.contiguous()
+        return torch.where(self.foreground[:, :, None], images, background.to(images))
+
+    def aggregate_entries(self, images: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(V, K, C, H, W) view images -> ((E, C) weighted means, (E,) total weights), as aggregate()."""
+        V, K, size = self.num_views, self.num_keyframes, self.image_size
+        if images.dim() != 5 or images.shape[:2] != (V, K) or images.shape[3:] != (size, size):
+            raise ValueError(f"expected images (V={V}, K={K}, C, {size}, {size}), got {tuple(images.shape)}")
+        matrix, total_weight = self._gather_matrix(float(alpha))
+        pixels = images.to(matrix.dtype).permute(0, 1, 3, 4, 2).reshape(V * K * size * size, images.shape[2])
+        return (matrix @ pixels).to(images.dtype), total_weight
+
+    def visible_entries(self) -> torch.Tensor:
+        """(E,) bool: entry seen by at least one view."""
+        return torch.bincount(self._pair_row, minlength=self.num_entries) > 0
+
+    def to_dense(self, values: torch.Tensor, fill: float = 0.0) -> torch.Tensor:
+        """(E, C) entry values -> (K, T, C), `fill` on rows that are not entries."""
+        K, T = self.num_keyframes, self.layout.num_texels
+        if self.entries is None:
+            return values.reshape(K, T, values.shape[-1])
+        dense = values.new_full((K * T, values.shape[-1]), fill)
+        dense[self.entries] = values
+        return dense.reshape(K, T, values.shape[-1])
+
+    @property
+    def foreground(self) -> torch.Tensor:
+        """(V, K, H, W) bool: pixels that read a texel."""
+        if self.pixel_texel is None:
+            raise ValueError("this ViewTexelMap was built without uv, so it has no per-pixel texels")
+        return self.pixel_texel >= 0
+
+    # -- precomputed operators --------------------------------------------------------------
+
+    @cached_property
+    def _entry_rows(self) -> torch.Tensor:
+        if self.entries is None:
+            return torch.arange(self.num_keyframes * self.layout.num_texels)
+        return self.entries
+
+    def _row_of(self, keyframe: torch.Tensor, texel: torch.Tensor) -> torch.Tensor:
+        """Entry index of (keyframe, texel) rows that are entries."""
+        flat = keyframe * self.layout.num_texels + texel
+        return flat if self.entries is None else torch.searchsorted(self.entries, flat)
+
+    @cached_property
+    def _render_source(self) -> torch.Tensor:
+        """(V*K*H*W,) column of the render table each pixel reads: its entry, or E on background."""
+        keyframe = torch.arange(self.num_keyframes).view(1, -1, 1, 1).expand_as(self.pixel_texel)
+        row = self._row_of(keyframe, self.pixel_texel.clamp_min(0))
+        return torch.where(self.pixel_texel >= 0, row, self.num_entries).reshape(-1)
+
+    @cached_property
+    def _pair_row(self) -> torch.Tensor:
+        return self._row_of(self.pair_keyframe, self.pair_texel)
+
+    @cached_property
+    def _gather_structure(self) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+        """CSR row pointers and columns of the gather (one row per entry, its pairs' taps as
+        columns into the flattened (V*K*H*W) pixels), and the matrix size; alpha only changes values."""
+        rows = self.num_entries
+        columns = self.num_views * self.num_keyframes * self.image_size**2
+        image = self.pair_view * self.num_keyframes + self.pair_keyframe
+        pixels = image[:, None] * (self.image_size * self.image_size) + self.pair_taps
+        # int32 indices where they fit: MKL's sparse product is faster with them.
+        index_type = torch.int32 if max(columns, pixels.numel()) < 2**31 else torch.int64
+        crow = torch.zeros(rows + 1, dtype=torch.int64)
+        crow[1:] = torch.cumsum(torch.bincount(self._pair_row, minlength=rows) * 4, 0)
+        return crow.to(index_type), pixels.reshape(-1).to(index_type), (rows, columns)
+
+    @cached_property
+    def _gather_cache(self) -> dict:
+        return {}
+
+    def _gather_matrix(self, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """The (E, V*K*H*W) sparse CSR matrix of the normalised cos^alpha-weighted bilinear gather
+        and the (E,) total weights, kept for the last alpha used (samplers change it slowly).
+        A CSR product beat gathering the taps and index_add-ing them (benchmarks/texel_map_speed.py)."""
+        cache = self._gather_cache
+        if cache.get("alpha") != alpha:
+            crow, columns, size = self._gather_structure
+            weight = self.pair_cosine.double() ** alpha
+            total = torch.zeros(size[0], dtype=torch.float64).index_add_(0, self._pair_row, weight)
+            share = (weight / total[self._pair_row]).float()
+            values = (self.pair_tap_weights * share[:, None]).reshape(-1)
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+                matrix = torch.sparse_csr_tensor(crow, columns, values, size=size, check_invariants=False)
+            cache.clear()
+            cache.update(alpha=alpha, matrix=matrix, total=total.float())
+        return cache["matrix"], cache["total"]
+
+
+def build_view_texel_map(
+    views: Views,
+    gbuffer: GBuffer,
+    layout: TexelLayout,
+    keyframes: Sequence[int] | None = None,
+    restrict_to_rendered: bool = False,
+    rendered_entries_only: bool = False,
+) -> ViewTexelMap:
+    """gbuffer is views.latent or views.rgb (its uv and mask fields give pixel_texel).
+    keyframes selects a subset (the baker builds one keyframe at a time to bound memory).
+    restrict_to_rendered=True restricts the layout to the texels some pixel of some view/keyframe
+    reads (the sampler's state only matters there); layout.subset() does the restriction.
+
+    `keyframes` are positions in views.keyframes (0 .. K-1, the G-buffer's keyframe axis); the
+    map's own keyframe axis follows their order.
+
+    rendered_entries_only=True (implies restrict_to_rendered) computes only the (keyframe, texel)
+    entries that a pixel reads, plus each texel's first keyframe in time that sees it (the source
+    of the paper's reference UV): everything a synced sampler needs, ~10x fewer rows than K x T
+    for an animated mesh, so ~10x cheaper to build and to aggregate.
+    """
+    if gbuffer.num_views != views.num_views or gbuffer.num_keyframes != views.num_keyframes:
+        raise ValueError(
+            f"the G-buffer has {gbuffer.num_views} views x {gbuffer.num_keyframes} keyframes, "
+            f"the views {views.num_views} x {views.num_keyframes}"
+        )
+    positions = torch.arange(views.num_keyframes) if keyframes is None else torch.as_tensor(list(keyframes), dtype=torch.int64)
+    if positions.numel() == 0 or positions.min() < 0 or positions.max() >= views.num_keyframes:
+        raise ValueError(f"keyframes must be positions in 0..{views.num_keyframes - 1}, got {positions.tolist()}")
+    mask, depth = gbuffer.mask[:, positions], gbuffer.depth[:, positions]
+    restrict_to_rendered = restrict_to_rendered or rendered_entries_only
+
+    pixel_texel = None
+    if gbuffer.uv is not None:
+        pixel_texel = _pixel_texels(gbuffer.uv[:, positions], mask, layout)
+    if restrict_to_rendered:
+        if pixel_texel is None:
+            raise ValueError("restrict_to_rendered and rendered_entries_only need a G-buffer with uv (views.latent)")
+        used = torch.unique(pixel_texel[pixel_texel >= 0])
+        renumber = torch.full((layout.num_texels + 1,), -1, dtype=torch.int64)
+        renumber[used] = torch.arange(used.numel())
+        pixel_texel = renumber[pixel_texel]  # -1 stays -1 through the extra last entry
+        layout = layout.subset(used)
+
+    frames = views.keyframes[positions].tolist()
+    num_texels = layout.num_texels
+    not_seen_yet = torch.ones(num_texels, dtype=torch.bool)
+    parts, entries = [], []
+    progress = host_hooks.progress(len(frames), "texel visibility")
+    for k, frame in enumerate(frames):
+        host_hooks.check_interrupted()
+        vertices = views.mesh.vertices[frame].detach().cpu().float()
+        if rendered_entries_only:
+            rendered = torch.zeros(num_texels, dtype=torch.bool)
+            rendered[pixel_texel[:, k][pixel_texel[:, k] >= 0]] = True
+            candidates = (rendered | not_seen_yet).nonzero()[:, 0]
+        else:
+            candidates = torch.arange(num_texels)
+        pairs = _visible_pairs(views.rig, vertices, layout, candidates, mask[:, k], depth[:, k], k)
+        seen = torch.zeros(num_texels, dtype=torch.bool)
+        seen[pairs[1]] = True
+        if rendered_entries_only:
+            wanted = rendered | (seen & not_seen_yet)
+            pairs = tuple(column[wanted[pairs[1]]] for column in pairs)
+            entries.append(k * num_texels + wanted.nonzero()[:, 0])
+        not_seen_yet &= ~seen
+        parts.append(pairs)
+        progress.update(k + 1)
+    keyframe, texel, view, taps, tap_weights, cosine = (torch.cat(column) for column in zip(*parts))
+    return ViewTexelMap(
+        image_size=gbuffer.image_size,
+        num_views=views.num_views,
+        num_keyframes=int(positions.numel()),
+        layout=layout,
+        pixel_texel=pixel_texel,
+        pair_keyframe=keyframe,
+        pair_texel=texel,
+        pair_view=view,
+        pair_taps=taps,
+        pair_tap_weights=tap_weights,
+        pair_cosine=cosine,
+        keyframe_positions=positions,
+        entries=torch.cat(entries) if rendered_entries_only else None,
+    )
+
+
+def _pixel_texels(uv: torch.Tensor, mask: torch.Tensor, layout: TexelLayout) -> torch.Tensor:
+    """(V, K, H, W) compact texel each foreground pixel reads, -1 on background."""
+    compact = layout.lookup[nearest_texel_of_uv(uv, layout.texture_size)]
+    compact = torch.where(mask, compact, -1)
+    if bool((compact[mask] < 0).any()):
+        raise ValueError(
+            "some foreground pixels read texels outside the layout: the layout was rasterised from "
+            "another mesh or UV set, or at another texture size, than the G-buffer"
+        )
+    return compact
+
+
+def _raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices.numpy(), dtype=np.float32)),
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(faces.numpy(), dtype=np.uint32)),
+    )
+    return scene
+
+
+def _visible_pairs(
+    rig: CameraRig,
+    vertices: torch.Tensor,
+    layout: TexelLayout,
+    texels: torch.Tensor,
+    mask: torch.Tensor,
+    depth_image: torch.Tensor,
+    keyframe: int,
+) -> tuple[torch.Tensor, ...]:
+    """(keyframe, texel, view, taps, tap weights, cosine) of one keyframe's pairs among `texels`,
+    sorted by (texel, view): texels facing the view, inside its image, not occluded (an open3d ray
+    from the camera towards the texel's surface point meets nothing before it), with at least
+    one bilinear tap on the texel's own surface. mask/depth_image are this keyframe's (V, H, W)."""
+    import open3d as o3d
+
+    size = mask.shape[-1]
+    points = layout.positions(vertices)[texels]
+    normals = layout.normals(vertices)[texels]
+    scene = _raycasting_scene(vertices, layout.faces)
+    occlusion_tolerance = OCCLUSION_TOLERANCE * max(float((vertices.amax(0) - vertices.amin(0)).norm()), 1e-12)
+    forward, centres = rig.rotations()[:, 2], rig.positions()
+    all_xy, all_depth = rig.project(points, size)  # (V, n, 2), (V, n)
+    all_cosine = (normals[None] * rig.view_directions_to_camera(points)).sum(-1)  # (V, n)
+
+    parts = []
+    for v in range(rig.num_views):
+        xy, depth, cosine = all_xy[v], all_depth[v], all_cosine[v]
+        inside = (xy >= 0).all(-1) & (xy < size).all(-1)
+        index = ((cosine > 0) & (depth > 0) & inside).nonzero()[:, 0]
+        point, xy, depth, cosine = points[index], xy[index], depth[index], cosine[index]
+
+        # The ray stops short of the point by the tolerance: any hit on the way means occluded.
+        origin = centres[v].expand_as(point) if rig.projection == "perspective" else point - depth[:, None] * forward[v]
+        reach = point - origin
+        distance = reach.norm(dim=-1, keepdim=True)
+        shortened = reach * ((distance - occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
+        rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
+        unoccluded = ~torch.from_numpy(scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
+        index, xy, depth, cosine = index[unoccluded], xy[unoccluded], depth[unoccluded], cosine[unoccluded]
+
+        taps, weights = _bilinear_taps(xy, size)
+        safe_taps = taps.clamp_min(0)
+        # A tap counts where its pixel sees this texel's surface, not background or another surface.
+        slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
+        tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + occlusion_tolerance
+        on_surface = (taps >= 0) & mask[v].reshape(-1)[safe_taps]
+        on_surface &= (depth_image[v].reshape(-1)[safe_taps] - depth[:, None]).abs() <= tolerance[:, None]
+        weights = torch.where(on_surface, weights, 0.0)
+        total = weights.sum(-1)
+        keep = total > 0
+        parts.append((texels[index[keep]], torch.full((int(keep.sum()),), v), torch.where(on_surface, taps, 0)[keep],
+                      (weights / total.clamp_min(1e-12)[:, None])[keep], cosine[keep]))
+
+    texel, view, taps, weights, cosine = (torch.cat(column) for column in zip(*parts))
+    order = torch.argsort(texel * rig.num_views + view)
+    return (torch.full_like(texel, keyframe), texel[order], view[order], taps[order], weights[order].float(), cosine[order].float())
+
+
+def _bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Continuous pixel coordinates (P, 2) -> the 4 surrounding pixel centres as flat indices
+    (P, 4), -1 outside the image, and their bilinear weights (P, 4)."""
+    shifted = xy - 0.5  # pixel (i, j) has its centre at (j + 0.5, i + 0.5)
+    base = torch.floor(shifted)
+    fraction = shifted - base
+    col0, row0 = base[:, 0].long(), base[:, 1].long()
+    fx, fy = fraction[:, 0], fraction[:, 1]
+    cols = torch.stack([col0, col0 + 1, col0, col0 + 1], -1)
+    rows = torch.stack([row0, row0, row0 + 1, row0 + 1], -1)
+    weights = torch.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], -1)
+    inside = (cols >= 0) & (cols < size) & (rows >= 0) & (rows < size)
+    return torch.where(inside, rows * size + cols, -1), torch.where(inside, weights, 0.0)
+
+
+def _pixel_footprint(rig: CameraRig, depth: torch.Tensor, size: int) -> torch.Tensor:
+    """World-space width of one pixel at camera depth `depth`."""
+    if rig.projection == "perspective":
+        return depth / rig.focal_length(size)
+    return torch.full_like(depth, 2 * rig.ortho_half_extent / size)
