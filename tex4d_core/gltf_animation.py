@@ -94,6 +94,8 @@ def read_clips(gltf: GltfFile) -> list[AnimationClip]:
             target = channel.target
             if target is None or target.node is None or target.path not in ANIMATED_PATHS:
                 continue  # e.g. KHR_animation_pointer targets: not geometry this loader animates
+            if not 0 <= (channel.sampler if channel.sampler is not None else -1) < len(samplers):
+                raise gltf.error(f"animation {index} has a channel without a valid sampler.", "The file is corrupt; export it again.")
             sampler = samplers[channel.sampler]
             if target.path == "rotation":
                 sampler = Sampler(sampler.times, sampler.values, sampler.interpolation, is_rotation=True)

@@ -55,10 +55,6 @@ class GltfScene:
     skins: tuple[Skin, ...]
     primitives: tuple[ScenePrimitive, ...]
 
-    @property
-    def num_vertices(self) -> int:
-        return sum(p.positions.shape[0] for p in self.primitives)
-
     def faces(self) -> torch.Tensor:
         offsets = np.cumsum([0] + [p.positions.shape[0] for p in self.primitives])
         return torch.cat([p.faces + int(offset) for p, offset in zip(self.primitives, offsets)])
@@ -93,10 +89,11 @@ class GltfScene:
     def _pose_primitive(self, primitive: ScenePrimitive, world: torch.Tensor, sampled: dict, count: int) -> torch.Tensor:
         positions = primitive.positions.expand(count, -1, -1)
         if primitive.morph_deltas is not None:
-            weights = primitive.default_morph_weights.expand(count, -1)
+            weights = primitive.default_morph_weights.expand(count, -1).clone()
             animated = sampled.get((primitive.node, "weights"))
             if animated is not None:
-                weights = animated[:, : weights.shape[1]]
+                given = min(animated.shape[1], weights.shape[1])
+                weights[:, :given] = animated[:, :given]
             positions = positions + torch.einsum("tm,mnc->tnc", weights, primitive.morph_deltas)
         if primitive.skin is None:
             return transform_points(world[:, primitive.node], positions)
@@ -138,6 +135,8 @@ def read_scene(gltf: GltfFile, keep_uvs: bool = True) -> GltfScene:
         node = nodes[index]
         if node.mesh is None:
             continue
+        if not 0 <= node.mesh < len(document.meshes) or (node.skin is not None and not 0 <= node.skin < len(skins)):
+            raise gltf.error(f"node {index} refers to a missing mesh or skin.", "The file is corrupt; export it again.")
         mesh = document.meshes[node.mesh]
         node_weights = raw_nodes[index].get("weights") if index < len(raw_nodes) else None
         for primitive in mesh.primitives:
@@ -160,6 +159,8 @@ def _scene_order(gltf: GltfFile, parents: list[int]) -> list[int]:
     order, stack, seen = [], list(reversed(roots)), set()
     while stack:
         index = stack.pop()
+        if not 0 <= index < len(document.nodes):
+            raise gltf.error(f"the scene refers to a missing node {index}.", "The file is corrupt; export it again.")
         if index in seen:
             raise gltf.error(f"node {index} appears twice in the node hierarchy.", "The file is corrupt; export it again.")
         seen.add(index)

@@ -156,7 +156,7 @@ def load_mesh_sequence(
     if suffix in MESH_FILE_EXTENSIONS:
         return _load_frame_files([location], location.stem, str(location), keep_uvs, input_name, **selection)
     if suffix in ARRAY_EXTENSIONS:
-        return _load_arrays(location, faces, input_name, **selection)
+        return _load_arrays(location, faces, keep_uvs, input_name, **selection)
     raise Tex4DInputError(input_name, f"'{location.name}' has an unsupported file type '{suffix}'.",
                           f"Use one of {', '.join(LOADABLE_EXTENSIONS)}, a folder of frames or a glob pattern.")
 
@@ -205,9 +205,12 @@ def _load_frame_files(files: list[Path], name: str, source: str, keep_uvs: bool,
     numbers = frame_numbers(len(files), start_frame, frame_count, loop, what)
     indices = (numbers % len(files)).tolist()
     loaded: dict[int, StaticMesh] = {}
-    for index in sorted(set(indices)):
+    needed = sorted(set(indices))
+    progress = host_hooks.progress(len(needed), "loading mesh frames")
+    for done, index in enumerate(needed, start=1):
         host_hooks.check_interrupted()
         loaded[index] = read_static_mesh(files[index], keep_uvs, input_name)
+        progress.update(done)
     first_index = indices[0]
     reference = loaded[first_index]
     for index, mesh in loaded.items():
@@ -255,7 +258,7 @@ def _array(data: dict, role: str):
     return None
 
 
-def _load_arrays(path: Path, faces_path, input_name: str, *, fps, start_frame, frame_count, loop) -> MeshSequence:
+def _load_arrays(path: Path, faces_path, keep_uvs: bool, input_name: str, *, fps, start_frame, frame_count, loop) -> MeshSequence:
     try:
         if path.suffix.lower() == ".npz":
             with np.load(path, allow_pickle=False) as archive:
@@ -282,6 +285,7 @@ def _load_arrays(path: Path, faces_path, input_name: str, *, fps, start_frame, f
         raise Tex4DInputError(input_name, f"{path.name}: faces have shape {faces.shape} and type {faces.dtype}, not (M, 3) integers.",
                               "Save faces as an (M, 3) integer array (quads as (M, 4)).")
     triangles = faces.astype(np.int64) if faces.shape[1] == 3 else triangulate_polygons(faces)
+    uvs = uvs if keep_uvs else None
     if uvs is not None and np.asarray(uvs).shape != (vertices.shape[1], 2):
         raise Tex4DInputError(input_name, f"{path.name}: uvs have shape {np.asarray(uvs).shape}, not ({vertices.shape[1]}, 2).",
                               "Save one (u, v) per vertex, or leave uvs out.")
