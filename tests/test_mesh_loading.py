@@ -5,7 +5,7 @@ import torch
 
 from gltf_test_files import GltfWriter, triangle_mesh
 from tex4d_core.errors import Tex4DInputError
-from tex4d_core.gltf_accessors import open_gltf
+from tex4d_core.gltf_accessors import open_gltf, read_accessor
 from tex4d_core.gltf_animation import choose_clip, read_clips
 from tex4d_core.gltf_scene import read_scene
 from tex4d_core.mesh_cleanup import triangulate_polygons
@@ -35,6 +35,26 @@ def test_fox_welds_its_triangle_soup(assets_dir):
     assert (by_position.num_vertices, by_position.uvs) == (290, None)
     assert with_uvs.num_vertices == 434 and with_uvs.uvs.shape == (434, 2)
     assert with_uvs.num_faces == by_position.num_faces == 576
+
+
+def test_welded_fox_corners_move_exactly_like_the_unwelded_soup(assets_dir):
+    """Skin the raw 1728-vertex soup directly (numpy LBS) and compare every triangle corner in every frame."""
+    sequence = load_mesh_sequence(assets_dir / "Fox.glb", animation="Walk", keep_uvs=False)
+    gltf = open_gltf(assets_dir / "Fox.glb")
+    attributes = gltf.document.meshes[0].primitives[0].attributes
+    soup = read_accessor(gltf, attributes.POSITION).astype(np.float64)
+    joints = read_accessor(gltf, attributes.JOINTS_0)
+    weights = read_accessor(gltf, attributes.WEIGHTS_0).astype(np.float64)
+    weights /= weights.sum(1, keepdims=True)
+    skin = gltf.document.skins[0]
+    inverse_bind = read_accessor(gltf, skin.inverseBindMatrices).astype(np.float64)
+    clip = choose_clip(read_clips(gltf), "Walk", "Fox.glb")
+    world, _ = read_scene(gltf).world_matrices(clip, sequence.frame_times + clip.start)
+    skinning = world[:, list(skin.joints)].numpy() @ inverse_bind  # (frames, joints, 4, 4)
+    blended = np.einsum("nk,fnkab->fnab", weights, skinning[:, joints])
+    expected = np.einsum("fnab,nb->fna", blended[..., :3, :], np.concatenate([soup, np.ones((soup.shape[0], 1))], 1))
+    loaded = sequence.normalisation.undo(sequence.vertices.double()).numpy()[:, sequence.faces.numpy()]  # (F, 576, 3, 3)
+    np.testing.assert_allclose(loaded, expected.reshape(expected.shape[0], -1, 3, 3), atol=1e-4)
 
 
 def test_fox_normalisation_is_one_transform_for_the_whole_animation(assets_dir):

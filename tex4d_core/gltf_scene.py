@@ -152,7 +152,7 @@ def read_scene(gltf: GltfFile, keep_uvs: bool = True) -> GltfScene:
 def _scene_order(gltf: GltfFile, parents: list[int]) -> list[int]:
     document = gltf.document
     if document.scenes:
-        scene_index = document.scene if document.scene is not None else 0
+        scene_index = document.scene if document.scene is not None and 0 <= document.scene < len(document.scenes) else 0
         roots = list(document.scenes[scene_index].nodes or [])
     else:
         roots = [i for i, parent in enumerate(parents) if parent < 0]
@@ -171,6 +171,8 @@ def _scene_order(gltf: GltfFile, parents: list[int]) -> list[int]:
 
 def _read_skin(gltf: GltfFile, skin) -> Skin:
     joints = tuple(skin.joints or [])
+    if any(not 0 <= joint < len(gltf.document.nodes) for joint in joints):
+        raise gltf.error("a skin lists a joint node that does not exist.", "The file is corrupt; export it again.")
     if skin.inverseBindMatrices is None:
         inverse_bind = torch.eye(4, dtype=torch.float64).repeat(len(joints), 1, 1)
     else:
