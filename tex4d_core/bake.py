@@ -57,7 +57,7 @@ def bake_keyframe_textures(
     for k in range(num_keyframes):
         host_hooks.check_interrupted()
         texel_map = build_view_texel_map(views, views.rgb, layout, keyframes=[k])
-        view_images = images[k::num_keyframes].permute(0, 3, 1, 2)[:, None].float()  # (V, 1, 3, H, W)
+        view_images = images[k::num_keyframes].cpu().permute(0, 3, 1, 2)[:, None].float()  # (V, 1, 3, H, W)
         values, weight = texel_map.aggregate(view_images, alpha)
         del texel_map
         seen[k] = weight[0] > 0
