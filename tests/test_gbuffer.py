@@ -226,3 +226,13 @@ def test_depth_images_convention():
     assert image[1, 1, 1, 0] == pytest.approx(1.0)  # index 1 = view 0, keyframe 1 (view-major)
     assert image[2, 2, 2, 0] == pytest.approx(1.0) and image[3, 2, 2, 0] == pytest.approx(1.0)
     assert (image[~mask.reshape(4, 4, 4)] == 0).all()
+
+
+def test_camera_inside_a_closed_box_sees_a_wall_through_every_pixel():
+    # Corners behind the camera make projected bounding boxes meaningless: every ray must be cast.
+    box = trimesh.creation.box(extents=(4.0, 4.0, 4.0))
+    mesh = sequence([box.vertices], box.faces)
+    rig = CameraRig((0.0, 90.0), (0.0, 30.0), (1.0, 1.0), fov_deg=90.0)
+    g = render_gbuffers(mesh, rig, [0], 24)
+    assert g.mask.all()
+    assert (g.depth > 0).all() and (g.normals.norm(dim=-1) > 0.99).all()

@@ -8,7 +8,8 @@ One scene is built per keyframe and all views' rays are cast through it at once.
 
 from __future__ import annotations
 
-from typing import Sequence
+import contextlib
+from typing import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -43,6 +44,19 @@ def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     return torch.where(length > 0, summed / length.clamp_min(1e-30), torch.zeros_like(summed))
 
 
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """Torch's idle OpenMP workers spin for a while after each parallel op and compete with the
+    ray caster's own threads (several times slower on 2 cores); the per-keyframe torch work here is
+    small gathers that need no threads."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
 def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
     import open3d as o3d
 
@@ -52,6 +66,43 @@ def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
         o3d.core.Tensor.from_numpy(faces_uint32),
     )
     return scene
+
+
+def _pixels_that_can_hit(rig: CameraRig, points: torch.Tensor, size: int) -> torch.Tensor:
+    """Flat indices (view * H * W + row * W + col) of the pixels inside each view's bounding box of
+    the projected points, one pixel wider. Rays outside it cannot hit the mesh: a triangle in front
+    of the camera projects to the triangle of its projected corners. A view that has points at or
+    behind its camera plane keeps every pixel."""
+    xy, depth = rig.project(points, size)  # (V, P, 2), (V, P)
+    pixel_indices = []
+    for view in range(rig.num_views):
+        if rig.projection == "perspective" and float(depth[view].min()) <= 1e-6:
+            first, last = torch.zeros(2, dtype=torch.long), torch.full((2,), size - 1)
+        else:
+            first = torch.floor(xy[view].amin(0) - 1.5).long().clamp(0, size - 1)
+            last = torch.ceil(xy[view].amax(0) + 0.5).long().clamp(0, size - 1)
+        cols = torch.arange(int(first[0]), int(last[0]) + 1)
+        rows = torch.arange(int(first[1]), int(last[1]) + 1)
+        pixel_indices.append((view * size * size + rows[:, None] * size + cols[None, :]).reshape(-1))
+    return torch.cat(pixel_indices)
+
+
+def _surface_at_hits(hit: dict, hit_rays: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
+                     towards_camera: torch.Tensor, uvs: torch.Tensor | None):
+    """Face ids, barycentrics, camera-facing interpolated normals, cosines and (when `uvs`) UVs at the hits."""
+    hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64))[hit_rays]
+    hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy())[hit_rays]
+    weights = torch.stack([1 - hit_uv[:, 0] - hit_uv[:, 1], hit_uv[:, 0], hit_uv[:, 1]], dim=-1)
+    corners = faces[hit_faces]  # (P, 3)
+    smooth = (vertex_normals(vertices, faces)[corners] * weights[..., None]).sum(1)
+    length = smooth.norm(dim=-1, keepdim=True)
+    # Where the interpolated normal vanishes (opposite normals meeting), use the face's own.
+    geometric = torch.from_numpy(hit["primitive_normals"].numpy())[hit_rays]
+    normal = torch.where(length > 1e-6, smooth / length.clamp_min(1e-30), geometric)
+    facing = (normal * towards_camera).sum(-1)
+    normal = torch.where(facing[:, None] < 0, -normal, normal)
+    uv = (uvs[corners] * weights[..., None]).sum(1) if uvs is not None else None
+    return hit_faces, weights, normal, facing.abs().clamp(0, 1), uv
 
 
 def render_gbuffers(
@@ -78,7 +129,7 @@ def render_gbuffers(
     faces_uint32 = np.ascontiguousarray(faces.numpy(), dtype=np.uint32)
 
     origins, directions = rig.rays(size)  # (V, H, W, 3)
-    rays = o3d.core.Tensor.from_numpy(torch.cat([origins, directions], dim=-1).reshape(-1, 6).numpy())
+    rays = torch.cat([origins, directions], dim=-1).reshape(-1, 6)
     forward = rig.rotations()[:, 2][:, None, None]
     # camera z of origin + t * direction = depth_offset + t * depth_rate
     depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1).reshape(-1)
@@ -95,37 +146,27 @@ def render_gbuffers(
         barycentrics = torch.zeros(shape + (3,), dtype=torch.float32)
         uv = torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None
 
+    used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
+    used_vertices[faces.reshape(-1)] = True
+    uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
     progress = host_hooks.progress(num_keyframes, "G-buffers")
-    for k, frame in enumerate(frames):
-        host_hooks.check_interrupted()
-        frame_vertices = mesh.vertices[frame].detach().cpu().float()
-        hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(rays)
-        t_hit = torch.from_numpy(hit["t_hit"].numpy())
-        foreground = torch.isfinite(t_hit)
-        pixels = foreground.nonzero()[:, 0]
-        t = t_hit[pixels]
-        mask[k] = foreground
-        depth[k, pixels] = depth_offset[pixels] + t * depth_rate[pixels]
-        if full:
-            hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64))[pixels]
-            hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy())[pixels]
-            weights = torch.stack([1 - hit_uv[:, 0] - hit_uv[:, 1], hit_uv[:, 0], hit_uv[:, 1]], dim=-1)
-            corners = faces[hit_faces]  # (P, 3)
-            smooth = (vertex_normals(frame_vertices, faces)[corners] * weights[..., None]).sum(1)
-            length = smooth.norm(dim=-1, keepdim=True)
-            # Where the interpolated normal vanishes (opposite normals meeting), use the face's own.
-            geometric = torch.from_numpy(hit["primitive_normals"].numpy())[pixels]
-            normal = torch.where(length > 1e-6, smooth / length.clamp_min(1e-30), geometric)
-            towards_camera = -flat_directions[pixels]
-            facing = (normal * towards_camera).sum(-1)
-            normal = torch.where(facing[:, None] < 0, -normal, normal)
-            face_ids[k, pixels] = hit_faces
-            barycentrics[k, pixels] = weights
-            normals[k, pixels] = normal
-            cosine[k, pixels] = facing.abs().clamp(0, 1)
-            if uv is not None:
-                uv[k, pixels] = (mesh.uvs.detach().cpu().float()[corners] * weights[..., None]).sum(1)
-        progress.update(k + 1)
+    with _one_torch_thread():
+        for k, frame in enumerate(frames):
+            host_hooks.check_interrupted()
+            frame_vertices = mesh.vertices[frame].detach().cpu().float()
+            cast = _pixels_that_can_hit(rig, frame_vertices[used_vertices], size)
+            hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(rays[cast].numpy()))
+            t_hit = torch.from_numpy(hit["t_hit"].numpy())
+            hit_rays = torch.isfinite(t_hit).nonzero()[:, 0]
+            pixels = cast[hit_rays]
+            mask[k, pixels] = True
+            depth[k, pixels] = depth_offset[pixels] + t_hit[hit_rays] * depth_rate[pixels]
+            if full:
+                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -flat_directions[pixels], uvs)
+                face_ids[k, pixels], barycentrics[k, pixels], normals[k, pixels], cosine[k, pixels] = surface[:4]
+                if uv is not None:
+                    uv[k, pixels] = surface[4]
+            progress.update(k + 1)
 
     def arrange(tensor: torch.Tensor | None) -> torch.Tensor | None:
         """(K, V*H*W, ...) -> (V, K, H, W, ...) on the requested device."""
