@@ -1,0 +1,112 @@
+"""Time the geometry stage and print a table: mesh loading, UV unwrap, and G-buffers for
+7 views x 24 keyframes (72 frames, interval 3) at the latent size 96 (full buffers) and at the
+RGB size 768 (depth and mask, as RenderDepthViews makes them; full buffers too, for reference).
+
+Meshes: the Fox (Walk, looped to 72 frames) from the shared assets, a ~20k-face animated blob
+(displaced icosphere) and a ~100k-face animated torus, both generated here. The unwrap runs
+with an empty cache (a fresh temp folder). Wall seconds and this process's CPU seconds (the
+unwrap's CPU time is in its worker process, so only wall time is shown for it).
+
+    python benchmarks/geometry_benchmark.py
+    python benchmarks/geometry_benchmark.py --meshes blob20k --skip-full-768
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tex4d_core.camera_rig_spec import PAPER_RIG  # noqa: E402
+from tex4d_core.gbuffer import render_gbuffers  # noqa: E402
+from tex4d_core.host_hooks import LibraryHost, use_host  # noqa: E402
+from tex4d_core.keyframes import keyframe_indices  # noqa: E402
+from tex4d_core.mesh_sequence import MeshSequence  # noqa: E402
+from tex4d_core.uv_unwrap import unwrap_uvs  # noqa: E402
+
+FOX = Path(__file__).resolve().parents[2] / "shared" / "assets" / "Fox.glb"
+FRAMES, INTERVAL = 72, 3
+
+
+def animated(shape: trimesh.Trimesh, name: str, displacement) -> MeshSequence:
+    """72 frames of `shape` whose vertices move by displacement(points, phase) -> (N, 3)."""
+    base = torch.tensor(shape.vertices, dtype=torch.float32)
+    phases = torch.arange(FRAMES, dtype=torch.float32) * (2 * math.pi / FRAMES)
+    vertices = torch.stack([base + displacement(base, phase) for phase in phases])
+    return MeshSequence(vertices, torch.tensor(shape.faces, dtype=torch.int64), 24.0,
+                        torch.arange(FRAMES, dtype=torch.float64) / 24.0, name, source="generated")
+
+
+def blob_20k() -> MeshSequence:
+    def breathe(p, phase):
+        bumps = 0.15 * torch.sin(3 * p[:, 0] + phase) * torch.sin(4 * p[:, 1] + 1) * torch.sin(5 * p[:, 2] + 2)
+        return p * bumps[:, None]
+    return animated(trimesh.creation.icosphere(subdivisions=5), "blob (icosphere 5, displaced)", breathe)
+
+
+def torus_100k() -> MeshSequence:
+    def wave(p, phase):
+        angle = torch.atan2(p[:, 1], p[:, 0])
+        return p * (0.05 * torch.sin(7 * angle + phase))[:, None]
+    shape = trimesh.creation.torus(major_radius=1.0, minor_radius=0.35, major_sections=250, minor_sections=200)
+    return animated(shape, "torus (250 x 200, waving)", wave)
+
+
+def load_fox() -> tuple[MeshSequence, float]:
+    from tex4d_core.mesh_loading import load_mesh_sequence
+
+    started = time.perf_counter()
+    mesh = load_mesh_sequence(FOX, animation="Walk", frame_count=FRAMES, loop=True, keep_uvs=False)
+    return mesh, time.perf_counter() - started
+
+
+def timed(function):
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = function()
+    return result, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--meshes", default="fox,blob20k,torus100k", help="comma-separated: fox, blob20k, torus100k")
+    parser.add_argument("--skip-full-768", action="store_true", help="leave out the full (uv, normals, ...) buffers at 768")
+    args = parser.parse_args()
+
+    rows = []
+    for choice in args.meshes.split(","):
+        if choice == "fox":
+            mesh, load_seconds = load_fox()
+        else:
+            mesh, load_seconds = {"blob20k": blob_20k, "torus100k": torus_100k}[choice](), None
+        with use_host(LibraryHost(Path(tempfile.mkdtemp(prefix="tex4d_geometry_bench_")))):
+            unwrap, unwrap_wall, _ = timed(lambda: unwrap_uvs(mesh))
+        mesh = unwrap.mesh
+        keyframes = keyframe_indices(mesh.num_frames, INTERVAL)
+        rig = PAPER_RIG.framed(mesh.vertices)
+        _, full96_wall, full96_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 96, full=True))
+        _, lean768_wall, lean768_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=False))
+        full768 = (None, None) if args.skip_full_768 else timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=True))[1:]
+        rows.append((mesh.name, mesh.num_faces, load_seconds, unwrap_wall, unwrap.chart_count, unwrap.method,
+                     full96_wall, full96_cpu, lean768_wall, lean768_cpu, *full768))
+
+    def cell(value, digits=2):
+        return "-" if value is None else f"{value:.{digits}f}"
+
+    print(f"G-buffers: {rig.num_views} views x {len(keyframes)} keyframes; torch threads {torch.get_num_threads()}")
+    print("| mesh | faces | load s | unwrap s (charts, method) | full 96 s wall / cpu | depth+mask 768 s wall / cpu | full 768 s wall / cpu |")
+    print("|---|---:|---:|---|---:|---:|---:|")
+    for (name, faces, load, unwrap_s, charts, method, f96w, f96c, l768w, l768c, f768w, f768c) in rows:
+        print(f"| {name} | {faces} | {cell(load)} | {cell(unwrap_s)} ({charts}, {method}) | {cell(f96w)} / {cell(f96c)} "
+              f"| {cell(l768w)} / {cell(l768c)} | {cell(f768w)} / {cell(f768c)} |")
+
+
+if __name__ == "__main__":
+    main()
