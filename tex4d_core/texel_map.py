@@ -131,7 +131,7 @@ class ViewTexelMap:
             raise ValueError(f"expected images (V={V}, K={K}, C, {size}, {size}), got {tuple(images.shape)}")
         matrix, total_weight = self._gather_matrix(float(alpha))
         pixels = images.to(matrix.dtype).permute(0, 1, 3, 4, 2).reshape(V * K * size * size, images.shape[2])
-        return (matrix @ pixels).to(images.dtype), total_weight
+        return (matrix @ pixels).to(images.dtype), total_weight.clone()
 
     def visible_entries(self) -> torch.Tensor:
         """(E,) bool: entry seen by at least one view."""
@@ -197,20 +197,22 @@ class ViewTexelMap:
 
     def _gather_matrix(self, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
         """The (E, V*K*H*W) sparse CSR matrix of the normalised cos^alpha-weighted bilinear gather
-        and the (E,) total weights, kept for the last alpha used (samplers change it slowly).
-        A CSR product beat gathering the taps and index_add-ing them (benchmarks/texel_map_speed.py)."""
+        and the (E,) total weights, kept for the last alpha used. Samplers ramp alpha every step,
+        so a new alpha only recomputes the values, in place, in float32 (cos^alpha >= 1e-38 for
+        alpha <= 12 and cos >= 1e-3). A CSR product beat gathering the taps and index_add-ing them
+        (benchmarks/texel_map_speed.py)."""
         cache = self._gather_cache
         if cache.get("alpha") != alpha:
             crow, columns, size = self._gather_structure
-            weight = self.pair_cosine.double() ** alpha
-            total = torch.zeros(size[0], dtype=torch.float64).index_add_(0, self._pair_row, weight)
-            share = (weight / total[self._pair_row]).float()
-            values = (self.pair_tap_weights * share[:, None]).reshape(-1)
+            weight = self.pair_cosine.pow(alpha)
+            total = torch.zeros(size[0], dtype=weight.dtype).index_add_(0, self._pair_row, weight)
+            share = weight.div_(total[self._pair_row])
+            values = cache.get("values")
+            values = torch.mul(self.pair_tap_weights, share[:, None], out=values if values is not None else None)
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
-                matrix = torch.sparse_csr_tensor(crow, columns, values, size=size, check_invariants=False)
-            cache.clear()
-            cache.update(alpha=alpha, matrix=matrix, total=total.float())
+                matrix = torch.sparse_csr_tensor(crow, columns, values.view(-1), size=size, check_invariants=False)
+            cache.update(alpha=alpha, matrix=matrix, total=total, values=values)
         return cache["matrix"], cache["total"]
 
 
