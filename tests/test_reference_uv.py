@@ -1,6 +1,11 @@
 import torch
 
-from tex4d_core.reference_uv import blend_with_reference, combine_reference
+from tex4d_core.reference_uv import blend_with_reference, combine_reference, first_covered_rows, reference_shares
+
+
+def dense_rows(num_keyframes, num_texels):
+    keyframe = torch.arange(num_keyframes).repeat_interleave(num_texels)
+    return keyframe, torch.arange(num_texels).repeat(num_keyframes)
 
 
 def test_combine_fills_only_empty_texels_in_time_order():
@@ -10,7 +15,9 @@ def test_combine_fills_only_empty_texels_in_time_order():
         [1, 1, 0, 0, 0],
         [0, 1, 1, 1, 0],
     ], dtype=torch.bool)
-    reference, filled = combine_reference(textures, visible)
+    keyframe, texel = dense_rows(3, 5)
+    first = first_covered_rows(keyframe, texel, visible.reshape(-1), 5)
+    reference = combine_reference(textures.reshape(-1, 1), first)
     # sequential definition: start empty, each keyframe fills only what is still empty
     expected = torch.zeros(5, 1)
     empty = torch.ones(5, dtype=torch.bool)
@@ -19,8 +26,18 @@ def test_combine_fills_only_empty_texels_in_time_order():
         expected[take] = textures[k][take]
         empty &= ~take
     assert torch.equal(reference, expected)
-    assert filled.tolist() == [True, True, True, True, False]
-    assert reference[0, 0] == textures[0, 0, 0] and reference[1, 0] == textures[1, 1, 0] and reference[2, 0] == textures[2, 2, 0]
+    assert first.tolist() == [0, 6, 12, 3, -1]
+
+
+def test_combine_on_a_subset_of_rows():
+    # rows kept by a sampler: (k, t) = (0, 2), (1, 0), (1, 2), (2, 0), (2, 1); row 2 not covered
+    keyframe = torch.tensor([0, 1, 1, 2, 2])
+    texel = torch.tensor([2, 0, 2, 0, 1])
+    covered = torch.tensor([True, True, False, True, True])
+    first = first_covered_rows(keyframe, texel, covered, 4)
+    assert first.tolist() == [1, 4, 0, -1]
+    values = torch.tensor([[10.0], [20.0], [30.0], [40.0], [50.0]])
+    assert combine_reference(values, first)[:, 0].tolist() == [20.0, 50.0, 10.0, 0.0]
 
 
 def test_blend_is_equation_9():
@@ -31,7 +48,10 @@ def test_blend_is_equation_9():
     lam = 0.2
     m = visible[..., None].float()
     expected = ((1 - lam) * textures + lam * reference) * m + reference * (1 - m)
-    assert torch.allclose(blend_with_reference(textures, reference, visible, lam), expected, atol=1e-6)
-    unblended = blend_with_reference(textures, reference, visible, 0.0)
+    _, texel = dense_rows(4, 6)
+    shares = reference_shares(visible.reshape(-1), lam)
+    blended = blend_with_reference(textures.reshape(-1, 3), reference, texel, shares).reshape(4, 6, 3)
+    assert torch.allclose(blended, expected, atol=1e-6)
+    unblended = blend_with_reference(textures.reshape(-1, 3), reference, texel, reference_shares(visible.reshape(-1), 0.0)).reshape(4, 6, 3)
     assert torch.equal(unblended[visible], textures[visible])
     assert torch.equal(unblended[~visible], reference.expand_as(textures)[~visible])

@@ -15,7 +15,8 @@ def uv_step(state: torch.Tensor, x0: torch.Tensor, a_t: float, s_t: float, a_pre
     """Move `state` (noise level (a_t, s_t)) to (a_prev, s_prev) given the x0 estimate `x0`."""
     if s_t <= 0:
         raise ValueError("a denoising step starts from a noisy state (s_t > 0)")
-    return a_prev * x0 + (s_prev / s_t) * (state - a_t * x0)
+    ratio = s_prev / s_t
+    return torch.add(state * ratio, x0, alpha=a_prev - ratio * a_t)  # = a_prev x0 + ratio (state - a_t x0), two passes
 
 
 def recombine(x0: torch.Tensor, eps: torch.Tensor, a: float, s: float) -> torch.Tensor:

@@ -1,0 +1,141 @@
+"""Per-step overhead of the synced sampler (everything but the model call) and its one-time set-up.
+
+    python benchmarks/sampler_speed.py [--steps 12] [--quick]
+
+A trivial denoiser (x0 = latents / 2, timed and subtracted) stands in for the model. Step times
+come from the progress hook, which the sampler calls once at the end of every step; the table
+shows medians over the steps, wall clock and process CPU time (on a shared machine CPU time is
+the steadier of the two). The scene is the waving-figure demo (benchmarks/sampler_scene.py).
+Base: 7 views x 24 keyframes, 96x96 latents, 1024 latent texture, 4 channels; then one factor
+varied at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sampler_scene import demo_views  # noqa: E402  (this script's folder is on sys.path)
+from tex4d_core.denoiser import Denoiser  # noqa: E402
+from tex4d_core.host_hooks import LibraryHost, use_host  # noqa: E402
+from tex4d_core.sampler_options import SamplerOptions  # noqa: E402
+from tex4d_core.schedules import ddim_schedule  # noqa: E402
+from tex4d_core.synced_sampler import prepare_texture_sync, sample_synced  # noqa: E402
+
+
+class HalvingDenoiser(Denoiser):
+    """x0 = latents / 2; records how long its own calls take."""
+
+    name = "halving"
+    prediction_type = "sample"
+    spatial_compression = 1
+
+    def __init__(self, channels: int, views_per_call: int):
+        self.latent_channels = channels
+        self.max_views_per_call = views_per_call
+        self.model_seconds = 0.0
+
+    def schedule(self, steps):
+        return ddim_schedule(steps, "squaredcos_cap_v2", zero_terminal_snr=True, steps_offset=1)
+
+    def condition(self, views, prompt, negative_prompt, first_frame_image):
+        return None
+
+    def predict_x0(self, latents, step_index, conditioning, view_indices, cfg, schedule):
+        start = time.perf_counter()
+        x0 = latents * 0.5
+        self.model_seconds += time.perf_counter() - start
+        return x0
+
+    def decode(self, latents):
+        return torch.zeros(latents.shape[0], latents.shape[1], latents.shape[3], latents.shape[4], 3)
+
+    def solid_color_latent(self, rgb):
+        return torch.zeros(self.latent_channels)
+
+    def preview(self, latents):
+        return latents[:, :, :3].permute(0, 1, 3, 4, 2)
+
+
+class StepClock(LibraryHost):
+    """Records wall and CPU time at every progress update, and the model time spent until then."""
+
+    def __init__(self, denoiser: HalvingDenoiser):
+        super().__init__(Path.cwd())
+        self.denoiser = denoiser
+        self.marks: list[tuple[float, float, float]] = []
+
+    def progress(self, total, label):
+        clock = self
+
+        class Sink:
+            def update(self, value, preview=None):
+                clock.marks.append((time.perf_counter(), time.process_time(), clock.denoiser.model_seconds))
+
+        if label.startswith("Tex4D synced"):
+            self.marks = [(time.perf_counter(), time.process_time(), self.denoiser.model_seconds)]
+            return Sink()
+        return super().progress(total, label)
+
+
+def per_step_ms(views, sync, options: SamplerOptions, channels: int) -> tuple[float, float]:
+    denoiser = HalvingDenoiser(channels, views.num_views)
+    clock = StepClock(denoiser)
+    with use_host(clock):
+        sample_synced(views, denoiser, options, texture_sync=sync)
+    walls, cpus = [], []
+    for (w0, c0, m0), (w1, c1, m1) in zip(clock.marks[1:], clock.marks[2:]):  # the first step warms caches
+        walls.append(w1 - w0 - (m1 - m0))
+        cpus.append(c1 - c0 - (m1 - m0))
+    return 1000 * statistics.median(walls), 1000 * statistics.median(cpus)
+
+
+def measure(num_views, num_keyframes, latent, texture, steps, channels=4, variants=(("tex4d", {}),)):
+    views = demo_views(num_views, num_keyframes, latent, 1)
+    start = time.perf_counter()
+    sync = prepare_texture_sync(views, HalvingDenoiser(channels, num_views), texture)
+    setup = time.perf_counter() - start
+    for label, changes in variants:
+        options = SamplerOptions(steps=steps, latent_texture_size=texture, **changes)
+        wall, cpu = per_step_ms(views, sync, options, channels)
+        print(f"| {num_views} | {num_keyframes} | {latent} | {texture} | {label} | {sync.num_rows} | {setup:.1f} | {wall:.1f} | {cpu:.1f} |", flush=True)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=12)
+    parser.add_argument("--quick", action="store_true", help="only the base shape")
+    args = parser.parse_args()
+    print(f"torch threads: {torch.get_num_threads()}")
+    print("| views | keyframes | latent | texture | method | texture rows | set-up s | step ms (wall) | step ms (CPU) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    base_variants = (
+        ("tex4d", {}),
+        ("tex4d, blend on noisy", {"blend_on": "noisy"}),
+        ("tex4d, white bg", {"background": "white"}),
+        ("tex4d, random bg", {"background": "random"}),
+        ("ablation_eps_x0", {"method": "ablation_eps_x0"}),
+        ("ablation_z_prev", {"method": "ablation_z_prev"}),
+        ("independent", {"method": "independent"}),
+    )
+    measure(7, 24, 96, 1024, args.steps, variants=base_variants)
+    if args.quick:
+        return
+    for views in (1, 3):
+        measure(views, 24, 96, 1024, args.steps)
+    for keyframes in (6, 12):
+        measure(7, keyframes, 96, 1024, args.steps)
+    for texture in (512, 2048):
+        measure(7, 24, 96, texture, args.steps)
+    measure(7, 24, 64, 1024, args.steps)
+
+
+if __name__ == "__main__":
+    main()
