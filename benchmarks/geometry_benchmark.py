@@ -1,6 +1,7 @@
 """Time the geometry stage and print a table: mesh loading, UV unwrap, and G-buffers for
 7 views x 24 keyframes (72 frames, interval 3) at the latent size 96 (full buffers) and at the
-RGB size 768 (depth and mask, as RenderDepthViews makes them; full buffers too, for reference).
+RGB size 768 (depth and mask, as RenderDepthViews makes them; with --full-768 also full buffers
+at 768 for reference: about 5 GB of buffers, not something the pipeline makes).
 
 Meshes: the Fox (Walk, looped to 72 frames) from the shared assets, a ~20k-face animated blob
 (displaced icosphere) and a ~100k-face animated torus, both generated here. The unwrap runs
@@ -8,7 +9,7 @@ with an empty cache (a fresh temp folder). Wall seconds and this process's CPU s
 unwrap's CPU time is in its worker process, so only wall time is shown for it).
 
     python benchmarks/geometry_benchmark.py
-    python benchmarks/geometry_benchmark.py --meshes blob20k --skip-full-768
+    python benchmarks/geometry_benchmark.py --meshes blob20k --full-768
 """
 
 from __future__ import annotations
@@ -77,8 +78,9 @@ def timed(function):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", default="fox,blob20k,torus100k", help="comma-separated: fox, blob20k, torus100k")
-    parser.add_argument("--skip-full-768", action="store_true", help="leave out the full (uv, normals, ...) buffers at 768")
+    parser.add_argument("--full-768", action="store_true", help="also time full (uv, normals, ...) buffers at 768")
     args = parser.parse_args()
+    import open3d  # noqa: F401  (imported once here, so its import time is not in the first timing)
 
     rows = []
     for choice in args.meshes.split(","):
@@ -86,14 +88,14 @@ def main() -> None:
             mesh, load_seconds = load_fox()
         else:
             mesh, load_seconds = {"blob20k": blob_20k, "torus100k": torus_100k}[choice](), None
-        with use_host(LibraryHost(Path(tempfile.mkdtemp(prefix="tex4d_geometry_bench_")))):
+        with tempfile.TemporaryDirectory(prefix="tex4d_geometry_bench_") as empty_cache, use_host(LibraryHost(Path(empty_cache))):
             unwrap, unwrap_wall, _ = timed(lambda: unwrap_uvs(mesh))
         mesh = unwrap.mesh
         keyframes = keyframe_indices(mesh.num_frames, INTERVAL)
         rig = PAPER_RIG.framed(mesh.vertices)
         _, full96_wall, full96_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 96, full=True))
         _, lean768_wall, lean768_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=False))
-        full768 = (None, None) if args.skip_full_768 else timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=True))[1:]
+        full768 = timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=True))[1:] if args.full_768 else (None, None)
         rows.append((mesh.name, mesh.num_faces, load_seconds, unwrap_wall, unwrap.chart_count, unwrap.method,
                      full96_wall, full96_cpu, lean768_wall, lean768_cpu, *full768))
 

@@ -9,6 +9,7 @@ One scene is built per keyframe and all views' rays are cast through it at once.
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -68,23 +69,43 @@ def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
     return scene
 
 
-def _pixels_that_can_hit(rig: CameraRig, points: torch.Tensor, size: int) -> torch.Tensor:
-    """Flat indices (view * H * W + row * W + col) of the pixels inside each view's bounding box of
-    the projected points, one pixel wider. Rays outside it cannot hit the mesh: a triangle in front
-    of the camera projects to the triangle of its projected corners. A view that has points at or
-    behind its camera plane keeps every pixel."""
+@dataclass(frozen=True)
+class _RayBoxes:
+    """Per view, the image rectangle of rays worth casting, and where each view's rays start in the cast."""
+
+    first: torch.Tensor  # (V, 2) first row, first column
+    shape: torch.Tensor  # (V, 2) rows, columns
+    starts: torch.Tensor  # (V,) offset of each view's rays in the concatenated cast
+
+    def gather(self, rays: torch.Tensor) -> torch.Tensor:
+        """(V, H, W, C) per-pixel values -> (R, C) the boxes' pixels, view after view, row-major."""
+        parts = [rays[v, r:r + h, c:c + w].reshape(-1, rays.shape[-1])
+                 for v, ((r, c), (h, w)) in enumerate(zip(self.first.tolist(), self.shape.tolist()))]
+        return torch.cat(parts)
+
+    def pixels(self, ray_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Cast ray ids -> the view, row and column of their pixels."""
+        ends = self.starts + self.shape[:, 0] * self.shape[:, 1]
+        view = torch.searchsorted(ends, ray_ids, right=True)
+        local = ray_ids - self.starts[view]
+        width = self.shape[view, 1]
+        return view, (self.first[view, 0] + local // width), (self.first[view, 1] + local % width)
+
+
+def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
+    """Each view's bounding box of the projected points, one pixel wider. Rays outside it cannot hit
+    the mesh: a triangle in front of the camera projects to the triangle of its projected corners.
+    A view that has points at or behind its camera plane keeps every pixel."""
     xy, depth = rig.project(points, size)  # (V, P, 2), (V, P)
-    pixel_indices = []
-    for view in range(rig.num_views):
-        if rig.projection == "perspective" and float(depth[view].min()) <= 1e-6:
-            first, last = torch.zeros(2, dtype=torch.long), torch.full((2,), size - 1)
-        else:
-            first = torch.floor(xy[view].amin(0) - 1.5).long().clamp(0, size - 1)
-            last = torch.ceil(xy[view].amax(0) + 0.5).long().clamp(0, size - 1)
-        cols = torch.arange(int(first[0]), int(last[0]) + 1)
-        rows = torch.arange(int(first[1]), int(last[1]) + 1)
-        pixel_indices.append((view * size * size + rows[:, None] * size + cols[None, :]).reshape(-1))
-    return torch.cat(pixel_indices)
+    first = torch.floor(xy.amin(1) - 1.5).long().clamp(0, size - 1)
+    last = torch.ceil(xy.amax(1) + 0.5).long().clamp(0, size - 1)
+    if rig.projection == "perspective":
+        behind = depth.amin(1) <= 1e-6
+        first[behind], last[behind] = 0, size - 1
+    extent = (last - first + 1).flip(-1)  # (x, y) -> (rows, columns)
+    first = first.flip(-1)
+    starts = torch.cumsum(extent[:, 0] * extent[:, 1], 0) - extent[:, 0] * extent[:, 1]
+    return _RayBoxes(first=first, shape=extent, starts=starts)
 
 
 def _surface_at_hits(hit: dict, hit_rays: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
@@ -129,14 +150,15 @@ def render_gbuffers(
     faces_uint32 = np.ascontiguousarray(faces.numpy(), dtype=np.uint32)
 
     origins, directions = rig.rays(size)  # (V, H, W, 3)
-    rays = torch.cat([origins, directions], dim=-1).reshape(-1, 6)
+    rays = torch.cat([origins, directions], dim=-1)
     forward = rig.rotations()[:, 2][:, None, None]
     # camera z of origin + t * direction = depth_offset + t * depth_rate
-    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1).reshape(-1)
-    depth_rate = (directions * forward).sum(-1).reshape(-1)
-    flat_directions = directions.reshape(-1, 3)
+    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1).reshape(num_views, -1)
+    depth_rate = (directions * forward).sum(-1).reshape(num_views, -1)
+    flat_directions = directions.reshape(num_views, -1, 3)
 
-    shape = (num_keyframes, num_views * size * size)
+    # outputs as (V, K, H * W, ...): each keyframe's hits are written in place, no reordering at the end
+    shape = (num_views, num_keyframes, size * size)
     depth = torch.zeros(shape, dtype=torch.float32)
     mask = torch.zeros(shape, dtype=torch.bool)
     if full:
@@ -154,26 +176,28 @@ def render_gbuffers(
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
-            cast = _pixels_that_can_hit(rig, frame_vertices[used_vertices], size)
-            hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(rays[cast].numpy()))
+            boxes = _ray_boxes(rig, frame_vertices[used_vertices], size)
+            cast = o3d.core.Tensor.from_numpy(boxes.gather(rays).numpy())
+            hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(cast)
             t_hit = torch.from_numpy(hit["t_hit"].numpy())
             hit_rays = torch.isfinite(t_hit).nonzero()[:, 0]
-            pixels = cast[hit_rays]
-            mask[k, pixels] = True
-            depth[k, pixels] = depth_offset[pixels] + t_hit[hit_rays] * depth_rate[pixels]
+            view, row, col = boxes.pixels(hit_rays)
+            pixel = row * size + col
+            at = (view, torch.full_like(view, k), pixel)
+            mask.index_put_(at, torch.ones_like(view, dtype=torch.bool))
+            depth.index_put_(at, depth_offset[view, pixel] + t_hit[hit_rays] * depth_rate[view, pixel])
             if full:
-                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -flat_directions[pixels], uvs)
-                face_ids[k, pixels], barycentrics[k, pixels], normals[k, pixels], cosine[k, pixels] = surface[:4]
-                if uv is not None:
-                    uv[k, pixels] = surface[4]
+                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -flat_directions[view, pixel], uvs)
+                for output, values in zip((face_ids, barycentrics, normals, cosine, uv), surface):
+                    if output is not None:
+                        output.index_put_(at, values)
             progress.update(k + 1)
 
     def arrange(tensor: torch.Tensor | None) -> torch.Tensor | None:
-        """(K, V*H*W, ...) -> (V, K, H, W, ...) on the requested device."""
+        """(V, K, H*W, ...) -> (V, K, H, W, ...) on the requested device."""
         if tensor is None:
             return None
-        tensor = tensor.reshape(num_keyframes, num_views, size, size, *tensor.shape[2:]).transpose(0, 1)
-        return tensor.contiguous().to(device)
+        return tensor.reshape(num_views, num_keyframes, size, size, *tensor.shape[3:]).to(device)
 
     if not full:
         return GBuffer(image_size=size, depth=arrange(depth), mask=arrange(mask))
