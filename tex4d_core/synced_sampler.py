@@ -116,7 +116,7 @@ def sample_synced(views: Views, denoiser: Denoiser, options: SamplerOptions, pro
             learned = scale * torch.randn(background_shape, generator=generator)
         latents = sync.render(texture, background_at(0, learned))
 
-    probe_generator = torch.Generator().manual_seed(int(options.seed) + 7919)
+    probe_generator = torch.Generator().manual_seed((int(options.seed) + 7919) % 2**64)
     foreground_entries = mask[:, :, None].expand(shape).reshape(-1).nonzero()[:, 0]
     probes = foreground_entries[torch.randint(foreground_entries.numel(), (NOISE_PROBES,), generator=probe_generator)] \
         if foreground_entries.numel() else foreground_entries
