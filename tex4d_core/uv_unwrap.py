@@ -137,10 +137,7 @@ def _check_options(mesh: MeshSequence, options: UnwrapOptions) -> None:
 def _compute_layout(mesh: MeshSequence, options: UnwrapOptions) -> dict:
     """Weld, unwrap the chosen pose, and map the result back to the mesh's own vertex indices."""
     pose = mesh.rest_pose if options.unwrap_frame < 0 else mesh.vertices[options.unwrap_frame]
-    # Vertices that coincide in the unwrapped pose and in every frame are one vertex for xatlas
-    # (glTF triangle soups would otherwise become one chart per triangle).
-    keys = torch.cat([pose[None], mesh.vertices], dim=0).permute(1, 0, 2).reshape(mesh.num_vertices, -1)
-    kept, remap = weld_vertices(keys.double().numpy())
+    kept, remap = _weld_for_unwrap(mesh, pose)
     positions = pose.double().numpy()[kept].astype(np.float32)
     welded_faces = remap[mesh.faces.numpy()]
     failures = []
@@ -179,6 +176,18 @@ def _compute_layout(mesh: MeshSequence, options: UnwrapOptions) -> dict:
         "method": "per-face grid (fallback)",
         "failures": np.array(failures, dtype=str),
     }
+
+
+def _weld_for_unwrap(mesh: MeshSequence, pose: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """(kept, remap) as mesh_cleanup.weld_vertices: vertices that coincide in `pose` and in every frame
+    become one vertex for xatlas (glTF triangle soups would otherwise give one chart per triangle).
+    A vertex that separates from its group's first vertex in some frame keeps a vertex of its own."""
+    kept, remap = weld_vertices(pose.double().numpy())
+    representative = torch.from_numpy(kept[remap])
+    moves_alike = (mesh.vertices[:, representative] == mesh.vertices).all(dim=0).all(dim=-1).numpy()
+    separate = np.flatnonzero(~moves_alike)
+    remap[separate] = len(kept) + np.arange(len(separate))
+    return np.concatenate([kept, separate]), remap
 
 
 def run_xatlas(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions) -> dict:
