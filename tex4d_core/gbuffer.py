@@ -24,16 +24,18 @@ from .views import GBuffer
 LEAN_BYTES_PER_PIXEL = 4 + 1  # depth float32, mask bool
 FULL_BYTES_PER_PIXEL = LEAN_BYTES_PER_PIXEL + 12 + 4 + 8 + 12  # normals, cosine, face_ids, barycentrics
 UV_BYTES_PER_PIXEL = 8
-# Transient bytes per ray while one keyframe is cast: the rays (6 float32), depth terms, and
-# open3d's answer (t_hit, geometry and primitive ids, uvs, normals), plus numpy temporaries.
-CAST_BYTES_PER_RAY = 24 + 8 + 4 + 4 + 4 + 8 + 12 + 32
+# Transient bytes per pixel of one keyframe (all views) while it is cast: the ray grids (origins,
+# directions, both together: 48), depth terms (8), the gathered rays (24), open3d's answer (t_hit, ids,
+# uvs, normals: 32) and index temporaries (48); full buffers add the surface attributes' temporaries.
+CAST_BYTES_PER_PIXEL = 48 + 8 + 24 + 32 + 48
+SURFACE_BYTES_PER_PIXEL = 96
 
 
 def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, full: bool, with_uv: bool) -> int:
     """Peak bytes render_gbuffers needs: the finished buffers plus one keyframe's cast."""
     per_pixel = FULL_BYTES_PER_PIXEL + (UV_BYTES_PER_PIXEL if with_uv else 0) if full else LEAN_BYTES_PER_PIXEL
-    pixels_per_keyframe = num_views * image_size * image_size
-    return pixels_per_keyframe * (num_keyframes * per_pixel + CAST_BYTES_PER_RAY)
+    transient = CAST_BYTES_PER_PIXEL + (SURFACE_BYTES_PER_PIXEL if full else 0)
+    return num_views * image_size * image_size * (num_keyframes * per_pixel + transient)
 
 
 def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
@@ -222,13 +224,13 @@ def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1
     the object distinct from the background.
     """
     num_views, num_keyframes, height, width = depth.shape
-    inverse = torch.where(mask, 1.0 / depth.clamp_min(1e-12), torch.zeros_like(depth)).reshape(num_views, -1)
-    flat_mask = mask.reshape(num_views, -1)
-    near = torch.where(flat_mask, inverse, torch.full_like(inverse, -torch.inf)).amax(dim=1, keepdim=True)
-    far = torch.where(flat_mask, inverse, torch.full_like(inverse, torch.inf)).amin(dim=1, keepdim=True)
-    span = near - far
-    has_depth_range = torch.isfinite(span) & (span > 0)
-    fraction = torch.where(has_depth_range, (inverse - far) / torch.where(has_depth_range, span, 1.0), 1.0)
-    value = torch.where(flat_mask, far_level + (1.0 - far_level) * fraction.clamp(0, 1), 0.0)
-    image = value.reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)
-    return image.float().contiguous()
+    images = torch.zeros(num_views, num_keyframes, height, width, 3, dtype=torch.float32, device=depth.device)
+    for view in range(num_views):  # one view at a time keeps the temporaries small
+        foreground = mask[view]
+        inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
+        if inverse.numel() == 0:
+            continue
+        near, far = inverse.max(), inverse.min()
+        fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
+        images[view][foreground] = (far_level + (1.0 - far_level) * fraction)[:, None].expand(-1, 3)
+    return images.reshape(num_views * num_keyframes, height, width, 3)
