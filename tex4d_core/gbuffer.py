@@ -73,25 +73,34 @@ def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
 
 @dataclass(frozen=True)
 class _RayBoxes:
-    """Per view, the image rectangle of rays worth casting, and where each view's rays start in the cast."""
+    """Per view, the image rectangle of rays worth casting: (first row, first column, rows, columns).
+    The cast holds the boxes' pixels view after view, each box row-major."""
 
-    first: torch.Tensor  # (V, 2) first row, first column
-    shape: torch.Tensor  # (V, 2) rows, columns
-    starts: torch.Tensor  # (V,) offset of each view's rays in the concatenated cast
+    boxes: tuple[tuple[int, int, int, int], ...]
 
-    def gather(self, rays: torch.Tensor) -> torch.Tensor:
-        """(V, H, W, C) per-pixel values -> (R, C) the boxes' pixels, view after view, row-major."""
-        parts = [rays[v, r:r + h, c:c + w].reshape(-1, rays.shape[-1])
-                 for v, ((r, c), (h, w)) in enumerate(zip(self.first.tolist(), self.shape.tolist()))]
-        return torch.cat(parts)
+    @property
+    def counts(self) -> list[int]:
+        return [rows * cols for _, _, rows, cols in self.boxes]
 
-    def pixels(self, ray_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Cast ray ids -> the view, row and column of their pixels."""
-        ends = self.starts + self.shape[:, 0] * self.shape[:, 1]
-        view = torch.searchsorted(ends, ray_ids, right=True)
-        local = ray_ids - self.starts[view]
-        width = self.shape[view, 1]
-        return view, (self.first[view, 0] + local // width), (self.first[view, 1] + local % width)
+    def gather(self, values: torch.Tensor) -> torch.Tensor:
+        """(V, H, W, C) per-pixel values -> (R, C) in cast order."""
+        gathered = torch.empty(sum(self.counts), values.shape[-1], dtype=values.dtype)
+        start = 0
+        for view, (row, col, rows, cols) in enumerate(self.boxes):
+            gathered[start:start + rows * cols].view(rows, cols, -1).copy_(values[view, row:row + rows, col:col + cols])
+            start += rows * cols
+        return gathered
+
+    def pixels(self, ray_ids: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Increasing cast ray ids -> (view, row * size + column) of their pixels."""
+        ends = torch.tensor(self.counts).cumsum(0)
+        splits = [0] + torch.searchsorted(ray_ids, ends).tolist()
+        views, pixels = [], []
+        for view, (row, col, _, cols) in enumerate(self.boxes):
+            local = ray_ids[splits[view]:splits[view + 1]] - (int(ends[view]) - self.counts[view])
+            pixels.append((row + local // cols) * size + col + local % cols)
+            views.append(torch.full_like(local, view))
+        return torch.cat(views), torch.cat(pixels)
 
 
 def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
@@ -104,10 +113,8 @@ def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
     if rig.projection == "perspective":
         behind = depth.amin(1) <= 1e-6
         first[behind], last[behind] = 0, size - 1
-    extent = (last - first + 1).flip(-1)  # (x, y) -> (rows, columns)
-    first = first.flip(-1)
-    starts = torch.cumsum(extent[:, 0] * extent[:, 1], 0) - extent[:, 0] * extent[:, 1]
-    return _RayBoxes(first=first, shape=extent, starts=starts)
+    return _RayBoxes(tuple((y0, x0, y1 - y0 + 1, x1 - x0 + 1)
+                           for (x0, y0), (x1, y1) in zip(first.tolist(), last.tolist())))
 
 
 def _surface_at_hits(hit: dict, hit_rays: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
@@ -183,8 +190,7 @@ def render_gbuffers(
             hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(cast)
             t_hit = torch.from_numpy(hit["t_hit"].numpy())
             hit_rays = torch.isfinite(t_hit).nonzero()[:, 0]
-            view, row, col = boxes.pixels(hit_rays)
-            pixel = row * size + col
+            view, pixel = boxes.pixels(hit_rays, size)
             at = (view, torch.full_like(view, k), pixel)
             mask.index_put_(at, torch.ones_like(view, dtype=torch.bool))
             depth.index_put_(at, depth_offset[view, pixel] + t_hit[hit_rays] * depth_rate[view, pixel])
