@@ -11,6 +11,7 @@ printed beside them.
 
     python benchmarks/texel_map_speed.py                 # both shapes
     python benchmarks/texel_map_speed.py --keyframes 6 --texture-size 512 --skip-baker
+    python benchmarks/texel_map_speed.py --mesh ../shared/assets/Fox.glb --coverage --skip-baker
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tex4d_core.cameras import framed_rig  # noqa: E402
 from tex4d_core.gbuffer import render_gbuffers  # noqa: E402
 from tex4d_core.mesh_cleanup import make_mesh_sequence  # noqa: E402
+from tex4d_core.mesh_loading import load_mesh_sequence  # noqa: E402
 from tex4d_core.texel_map import ViewTexelMap, build_view_texel_map  # noqa: E402
 from tex4d_core.uv_raster import rasterize_uv_layout  # noqa: E402
 from tex4d_core.uv_unwrap import unwrap_uvs  # noqa: E402
@@ -168,6 +170,7 @@ def baker_shape(mesh, args) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--mesh", default="", help="an animated mesh file or demo name instead of the torus (file UVs kept)")
     parser.add_argument("--keyframes", type=int, default=24)
     parser.add_argument("--interval", type=int, default=3)
     parser.add_argument("--latent-size", type=int, default=96)
@@ -180,7 +183,12 @@ def main() -> None:
     parser.add_argument("--skip-sampler", action="store_true")
     args = parser.parse_args()
 
-    unwrapped, unwrap_s = timed(lambda: unwrap_uvs(twisting_torus(args.keyframes * args.interval)))
+    num_frames = args.keyframes * args.interval
+    if args.mesh:
+        source = load_mesh_sequence(args.mesh, frame_count=num_frames, loop=True)
+        unwrapped, unwrap_s = timed(lambda: unwrap_uvs(source, source="keep file UVs if present"))
+    else:
+        unwrapped, unwrap_s = timed(lambda: unwrap_uvs(twisting_torus(num_frames)))
     mesh = unwrapped.mesh
     print(f"mesh: {mesh.name}, {mesh.num_faces} faces, {mesh.num_vertices} vertices after unwrapping "
           f"({unwrapped.chart_count} charts, {unwrap_s:.1f} s{', cached' if unwrapped.from_cache else ''}); "

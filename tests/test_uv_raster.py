@@ -125,6 +125,8 @@ def test_degenerate_uv_triangle_and_uvs_outside_the_unit_square_are_covered():
     assert (sliver.lookup[nearest_texel_of_uv(points, size)] >= 0).all()
     outside = rasterize_uv_layout(single_triangle([[1.1, 0.5], [1.3, 0.5], [1.2, 0.7]]), size)
     assert set(outside.texel_index.tolist()) == {r * size + size - 1 for r in (4, 5, 6, 7, 8)}
+    far_outside = rasterize_uv_layout(single_triangle([[5.0, -3.0], [6.0, -3.0], [5.0, -2.0]]), 1024)
+    assert far_outside.texel_index.tolist() == [1024 * 1024 - 1]
 
 
 def test_positions_and_normals_of_a_sphere():

@@ -117,12 +117,16 @@ class ViewTexelMap:
             raise ValueError(f"expected entry values (E={self.num_entries}, C), got {tuple(values.shape)}")
         V, K, size, C = self.num_views, self.num_keyframes, self.image_size, values.shape[1]
         flat_background = isinstance(background, (int, float))
-        # Channel-first table with one extra column, which the background pixels read.
+        # Channel-first table with one extra column, which the background pixels read; gathered
+        # image by image straight into the (C, H*W) blocks of the output (no transposing copy).
         table = torch.cat([values.t(), values.new_full((C, 1), float(background) if flat_background else 0.0)], dim=1)
-        images = table.index_select(1, self._render_source).reshape(C, V, K, size, size).permute(1, 2, 0, 3, 4)
+        images = values.new_empty(V, K, C, size, size)
+        blocks, sources = images.view(V * K, C, size * size), self._render_source.view(V * K, size * size)
+        for image in range(V * K):
+            torch.index_select(table, 1, sources[image], out=blocks[image])
         if flat_background:
-            return images.contiguous()
-        return torch.where(self.foreground[:, :, None], images, background.to(images))
+            return images
+        return torch.where(self.foreground[:, :, None], images, background.to(images), out=images)
 
     def aggregate_entries(self, images: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
         """(V, K, C, H, W) view images -> ((E, C) weighted means, (E,) total weights), as aggregate()."""
@@ -131,7 +135,9 @@ class ViewTexelMap:
             raise ValueError(f"expected images (V={V}, K={K}, C, {size}, {size}), got {tuple(images.shape)}")
         matrix, total_weight = self._gather_matrix(float(alpha))
         pixels = images.to(matrix.dtype).permute(0, 1, 3, 4, 2).reshape(V * K * size * size, images.shape[2])
-        return (matrix @ pixels).to(images.dtype), total_weight.clone()
+        weighted_sum = matrix @ pixels
+        mean = weighted_sum / torch.where(total_weight > 0, total_weight, 1.0)[:, None]
+        return mean.to(images.dtype), total_weight.clone()
 
     def visible_entries(self) -> torch.Tensor:
         """(E,) bool: entry seen by at least one view."""
@@ -196,19 +202,19 @@ class ViewTexelMap:
         return {}
 
     def _gather_matrix(self, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
-        """The (E, V*K*H*W) sparse CSR matrix of the normalised cos^alpha-weighted bilinear gather
-        and the (E,) total weights, kept for the last alpha used. Samplers ramp alpha every step,
-        so a new alpha only recomputes the values, in place, in float32 (cos^alpha >= 1e-38 for
-        alpha <= 12 and cos >= 1e-3). A CSR product beat gathering the taps and index_add-ing them
+        """The (E, V*K*H*W) sparse CSR matrix of the cos^alpha-weighted bilinear gather (each
+        pair's taps times cos^alpha; aggregate divides by the rows' totals afterwards) and the
+        (E,) total weights, kept for the last alpha used. Samplers ramp alpha every step, so a new
+        alpha only recomputes the values, in place, in float32 (cos^alpha >= 1e-38 for alpha <= 12
+        and cos >= 1e-3). A CSR product beat gathering the taps and index_add-ing them
         (benchmarks/texel_map_speed.py)."""
         cache = self._gather_cache
         if cache.get("alpha") != alpha:
             crow, columns, size = self._gather_structure
             weight = self.pair_cosine.pow(alpha)
             total = torch.zeros(size[0], dtype=weight.dtype).index_add_(0, self._pair_row, weight)
-            share = weight.div_(total[self._pair_row])
             values = cache.get("values")
-            values = torch.mul(self.pair_tap_weights, share[:, None], out=values if values is not None else None)
+            values = torch.mul(self.pair_tap_weights, weight[:, None], out=values if values is not None else None)
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
                 matrix = torch.sparse_csr_tensor(crow, columns, values.view(-1), size=size, check_invariants=False)

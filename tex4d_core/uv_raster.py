@@ -222,7 +222,9 @@ def _touching_texels(corner_x, corner_y, face, row, col0, col1, size: int):
     relative_x = (corner_x[face] - (col.double()[:, None] + 0.5)).float()
     relative_y = (corner_y[face] - (row.double()[:, None] + 0.5)).float()
     distance, weights = _nearest_point_to_origin(relative_x, relative_y)
-    key = (distance.double() / _DISTANCE_QUANTUM).round().long() << _FACE_BITS | face
+    # Saturating the distance (at 67 texels, reached only by UVs far outside the texture) keeps the key in range.
+    quanta = (distance.double() / _DISTANCE_QUANTUM).round().clamp_max(2 ** (62 - _FACE_BITS)).long()
+    key = quanta << _FACE_BITS | face
     return row * size + col, face, key, weights
 
 
