@@ -5,8 +5,8 @@ and spinning over 72 frames; keyframes every 3 frames. Shapes:
 - sampler: 7 views (the paper's rig) x 24 keyframes, 96^2 latents, 1024^2 latent texture, C = 4;
   the map restricted to rendered texels (dense (K, T) state) and the rendered-entries map (E rows);
 - baker: one keyframe, 7 views, 768^2 lean RGB G-buffer, 1536^2 texture, C = 3.
-Per-call figures are medians of 5 calls after a warm-up; "step" is render + aggregate + 4 elementwise
-ops on the state, the sampler's per-step overhead. Timings on a shared machine: the load average is
+Per-call figures are medians of 5 calls after a warm-up; "step" is render + aggregate at a new alpha
++ 4 elementwise ops on the state, the sampler's per-step overhead. Timings on a shared machine: the load average is
 printed beside them.
 
     python benchmarks/texel_map_speed.py                 # both shapes
@@ -105,13 +105,17 @@ def report_sampler_map(name: str, texel_map: ViewTexelMap, build_s: float, chann
     alphas = iter(torch.linspace(0.0, ALPHA, 100).tolist())
     new_alpha_ms = median_ms(lambda: texel_map.aggregate_entries(images, next(alphas)))
     a, b, c, d = 0.9, 0.1, 0.8, 0.2
+    ramp = iter(torch.linspace(ALPHA, 0.0, 100).tolist())
 
-    def elementwise():
-        x0, _ = texel_map.aggregate_entries(images, ALPHA)
+    def step():
+        """What a synced sampler adds per step: render (tensor background), aggregate x0 at this
+        step's alpha (a ramp: new every step), blend with a reference, the UV-space step."""
+        rendered = texel_map.render_entries(state, background)
+        x0, _ = texel_map.aggregate_entries(images, next(ramp))
         blended = torch.lerp(x0, x0.flip(0), 0.2)
-        return a * blended + b * (state - c * blended) / d
+        return rendered, a * blended + b * (state - c * blended) / d
 
-    step_ms = median_ms(lambda: (texel_map.render_entries(state, background), elementwise()))
+    step_ms = median_ms(step)
     print(f"[{name}] per call: render {render_ms:.1f} ms (tensor background {render_bg_ms:.1f} ms), "
           f"aggregate {aggregate_ms:.1f} ms (first call with matrix build {1000 * first_matrix_s:.0f} ms; "
           f"new alpha every call {new_alpha_ms:.1f} ms); step overhead {step_ms:.1f} ms  [{load()}]")
@@ -140,9 +144,9 @@ def sampler_shape(mesh, args) -> None:
     hit[keyframe[pixel_texel >= 0], pixel_texel[pixel_texel >= 0]] = True
     visible = restricted.visible()
     print(f"of the {layout.num_texels} chart texels, per keyframe: read by some pixel (naive splatting would fill) "
-          f"{float(hit.sum(1).double().mean()) / layout.num_texels:.1%}; gathered (visible) "
-          f"{float(visible.sum(1).double().mean()) / layout.num_texels:.1%} of them among the rendered ones; "
-          f"{restricted.layout.num_texels / layout.num_texels:.1%} are read at some keyframe")
+          f"{float(hit.sum(1).double().mean()) / layout.num_texels:.1%}; filled by the gather, among the "
+          f"texels read at some keyframe, {float(visible.sum(1).double().mean()) / layout.num_texels:.1%}; "
+          f"read at some keyframe {restricted.layout.num_texels / layout.num_texels:.1%}")
     if args.coverage:
         everything, everything_s = timed(lambda: build_view_texel_map(views, latent, layout))
         seen = everything.visible()

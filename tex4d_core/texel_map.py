@@ -7,7 +7,8 @@ Two directions, deliberately different (DESIGN.md section 5):
   view bilinearly at the point's projection and weighting views by cos^alpha. This
   texel-centric gather fills texels that no pixel centre lands on, which pixel-to-texel
   splatting would leave empty, and makes views meet in the same texels.
-Both are precomputed index arrays; per call they are a gather and a sparse matrix product.
+Both are precomputed index arrays; per call they are a gather and a sparse (CSR) matrix
+product. Costs grow with the rows computed and their pairs: see benchmarks/texel_map_speed.py.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ class ViewTexelMap:
     A map computes its `entries`, the (keyframe, texel) rows of its state: all K * T of them
     (entries None, the default), or only those a pixel renders plus each texel's first visible
     keyframe (build_view_texel_map(rendered_entries_only=True)), which is all that a synced
-    sampler reads and ~10x fewer for an animated mesh. The dense methods (render, aggregate,
+    sampler reads, and ~9x fewer for an animated mesh (torus, Fox: 24 keyframes, 7 views). The dense methods (render, aggregate,
     visible) take and give (K, T, ...) tensors either way; the *_entries methods work on the
     compact (E, ...) rows and skip the dense scatter.
     """
@@ -116,17 +117,19 @@ class ViewTexelMap:
         if values.dim() != 2 or values.shape[0] != self.num_entries:
             raise ValueError(f"expected entry values (E={self.num_entries}, C), got {tuple(values.shape)}")
         V, K, size, C = self.num_views, self.num_keyframes, self.image_size, values.shape[1]
-        flat_background = isinstance(background, (int, float))
-        # Channel-first table with one extra column, which the background pixels read; gathered
-        # image by image straight into the (C, H*W) blocks of the output (no transposing copy).
-        table = torch.cat([values.t(), values.new_full((C, 1), float(background) if flat_background else 0.0)], dim=1)
         images = values.new_empty(V, K, C, size, size)
-        blocks, sources = images.view(V * K, C, size * size), self._render_source.view(V * K, size * size)
-        for image in range(V * K):
-            torch.index_select(table, 1, sources[image], out=blocks[image])
-        if flat_background:
-            return images
-        return torch.where(self.foreground[:, :, None], images, background.to(images), out=images)
+        if isinstance(background, (int, float)):
+            images.fill_(float(background))
+        else:
+            images.copy_(background)
+        # Image by image, the foreground pixels' entries go straight into the (C, H*W) blocks.
+        table = values.t().contiguous()
+        blocks = images.view(V * K, C, size * size)
+        pixels, sources, bounds = self._foreground_reads
+        for image, (start, end) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if end > start:
+                blocks[image].index_copy_(1, pixels[start:end], table.index_select(1, sources[start:end]))
+        return images
 
     def aggregate_entries(self, images: torch.Tensor, alpha: float) -> tuple[torch.Tensor, torch.Tensor]:
         """(V, K, C, H, W) view images -> ((E, C) weighted means, (E,) total weights), as aggregate()."""
@@ -173,11 +176,17 @@ class ViewTexelMap:
         return flat if self.entries is None else torch.searchsorted(self.entries, flat)
 
     @cached_property
-    def _render_source(self) -> torch.Tensor:
-        """(V*K*H*W,) column of the render table each pixel reads: its entry, or E on background."""
-        keyframe = torch.arange(self.num_keyframes).view(1, -1, 1, 1).expand_as(self.pixel_texel)
-        row = self._row_of(keyframe, self.pixel_texel.clamp_min(0))
-        return torch.where(self.pixel_texel >= 0, row, self.num_entries).reshape(-1)
+    def _foreground_reads(self) -> tuple[torch.Tensor, torch.Tensor, list[int]]:
+        """The foreground pixels image by image (images in view-major order): their flat pixel
+        index, the entry each reads, and where each image's run starts and ends."""
+        V, K, pixels_per_image = self.num_views, self.num_keyframes, self.image_size**2
+        flat = (self.pixel_texel >= 0).reshape(-1).nonzero()[:, 0]
+        image, pixel = flat // pixels_per_image, flat % pixels_per_image
+        keyframe = image % K
+        entry = self._row_of(keyframe, self.pixel_texel.reshape(-1)[flat])
+        counts = torch.bincount(image, minlength=V * K)
+        bounds = [0] + torch.cumsum(counts, 0).tolist()
+        return pixel, entry, bounds
 
     @cached_property
     def _pair_row(self) -> torch.Tensor:
