@@ -28,7 +28,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tex4d_core.cameras import framed_rig  # noqa: E402
+from tex4d_core.cameras import PAPER_AZIMUTHS, PAPER_ELEVATIONS, framed_rig  # noqa: E402
 from tex4d_core.gbuffer import render_gbuffers  # noqa: E402
 from tex4d_core.mesh_cleanup import make_mesh_sequence  # noqa: E402
 from tex4d_core.mesh_loading import load_mesh_sequence  # noqa: E402
@@ -124,7 +124,7 @@ def report_sampler_map(name: str, texel_map: ViewTexelMap, build_s: float, chann
 
 
 def sampler_shape(mesh, args) -> None:
-    rig = framed_rig(mesh.vertices)
+    rig = framed_rig(mesh.vertices, PAPER_AZIMUTHS[: args.views], PAPER_ELEVATIONS[: args.views])
     keyframes = torch.arange(args.keyframes) * args.interval
     latent, gbuffer_s = timed(lambda: render_gbuffers(mesh, rig, keyframes, args.latent_size, full=True))
     views = Views(mesh=mesh, rig=rig, keyframes=keyframes, latent=latent, rgb=latent)
@@ -155,7 +155,7 @@ def sampler_shape(mesh, args) -> None:
 
 
 def baker_shape(mesh, args) -> None:
-    rig = framed_rig(mesh.vertices)
+    rig = framed_rig(mesh.vertices, PAPER_AZIMUTHS[: args.views], PAPER_ELEVATIONS[: args.views])
     keyframes = torch.arange(args.keyframes) * args.interval
     rgb, gbuffer_s = timed(lambda: render_gbuffers(mesh, rig, keyframes[:1], args.rgb_size, full=False))
     latent = render_gbuffers(mesh, rig, keyframes[:1], args.latent_size, full=True)
@@ -175,6 +175,7 @@ def baker_shape(mesh, args) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--mesh", default="", help="an animated mesh file or demo name instead of the torus (file UVs kept)")
+    parser.add_argument("--views", type=int, default=7, help="the first N cameras of the paper's rig")
     parser.add_argument("--keyframes", type=int, default=24)
     parser.add_argument("--interval", type=int, default=3)
     parser.add_argument("--latent-size", type=int, default=96)
