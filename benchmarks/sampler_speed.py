@@ -1,6 +1,6 @@
 """Per-step overhead of the synced sampler (everything but the model call) and its one-time set-up.
 
-    python benchmarks/sampler_speed.py [--steps 12] [--quick]
+    python benchmarks/sampler_speed.py [--steps 12] [--quick] [--threads 1]
 
 A trivial denoiser (x0 = latents / 2, timed and subtracted) stands in for the model. Step times
 come from the progress hook, which the sampler calls once at the end of every step; the table
@@ -112,7 +112,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=12)
     parser.add_argument("--quick", action="store_true", help="only the base shape")
+    parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (default: torch's own choice)")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     print(f"torch threads: {torch.get_num_threads()}")
     print("| views | keyframes | latent | texture | method | texture rows | set-up s | step ms (wall) | step ms (CPU) |")
     print("|---|---|---|---|---|---|---|---|---|")

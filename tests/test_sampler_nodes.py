@@ -25,7 +25,8 @@ def views():
 
 def sampler_settings(**overrides):
     settings = dict(prompt="a mossy stone", negative_prompt="", seed=1, steps=3, cfg=9.0, lambda_blend=0.2, alpha="0->6",
-                    latent_texture_size=64, blend_on="x0", background="learned", sync_end=1.0, method="tex4d")
+                    latent_texture_size=64, blend_on="x0", background="learned", sync_end=1.0, method="tex4d",
+                    x0_gather="bilinear")
     settings.update(overrides)
     return settings
 

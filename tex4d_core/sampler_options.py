@@ -12,6 +12,7 @@ from .errors import Tex4DInputError
 METHODS = ("tex4d", "ablation_eps_x0", "ablation_z_prev", "independent")
 BLEND_PLACEMENTS = ("x0", "noisy")
 BACKGROUNDS = ("learned", "white", "random")
+X0_GATHERS = ("bilinear", "nearest")
 _RAMP = re.compile(r"^\s*([-+]?\d*\.?\d+)\s*->\s*([-+]?\d*\.?\d+)\s*$")
 
 
@@ -22,9 +23,14 @@ class SamplerOptions:
     then z_{t-1} aggregated; blending x0 there adds (a_{t-1} - s_{t-1} a_t / s_t) (blended - unblended
     x0 texture), which is what per-view steps from the blended x0 give, as the step is linear in x0),
     "independent" (no synchronisation: every view's video sampled alone).
-    blend_on: "x0" blends the aggregated x0 texture before the step; "noisy" blends the state after
-    the step, as the listing of Algorithm 1 does.
-    sync_end: fraction of the steps after which views step on their own (SyncMVD's mvd_end)."""
+    blend_on: "x0" (default) blends the aggregated x0 texture before the step; "noisy" blends the
+    state after the step, as the listing of Algorithm 1 does. "noisy" mixes lambda of a clean
+    texture into a state that should hold only a_t of it; the model reads the excess as signal
+    1 / a_t times too strong and the sample diverges (benchmarks/sampler_fidelity.py: view variance
+    ~1e6 x the prior's at the paper's shape, under DDIM, zero-SNR and flow schedules alike).
+    sync_end: fraction of the steps after which views step on their own (SyncMVD's mvd_end).
+    x0_gather: how a view is sampled at a texel's projection when x0 is aggregated: "bilinear"
+    (the texel map's taps) or "nearest" (its nearest pixel only)."""
 
     steps: int = 50
     seed: int = 0
@@ -36,6 +42,7 @@ class SamplerOptions:
     background: str = "learned"
     sync_end: float = 1.0
     method: str = "tex4d"
+    x0_gather: str = "bilinear"
 
     def __post_init__(self):
         if self.steps < 1:
@@ -47,7 +54,7 @@ class SamplerOptions:
         if not 0 <= self.sync_end <= 1:
             raise Tex4DInputError("sync_end", f"must be in 0..1, got {self.sync_end}.", "Use 1.0 to synchronise every step.")
         for name, value, allowed in (("method", self.method, METHODS), ("blend_on", self.blend_on, BLEND_PLACEMENTS),
-                                     ("background", self.background, BACKGROUNDS)):
+                                     ("background", self.background, BACKGROUNDS), ("x0_gather", self.x0_gather, X0_GATHERS)):
             if value not in allowed:
                 raise Tex4DInputError(name, f"unknown value {value!r}.", f"Choose one of {', '.join(allowed)}.")
         alpha_per_step(self.alpha, 1)  # validates the text

@@ -41,6 +41,7 @@ PREVIEW_VIEWS = 4
 class SyncStatistics:
     overlap: float  # fraction of covered (keyframe, texel) entries seen by two or more views
     coverage: float  # mean over keyframes of the fraction of all chart texels covered
+    rows_read_by_several_views: float  # fraction of read texture rows that pixels of 2+ views read
     shared_pixel_fraction: float  # foreground pixels reading the same texel as another pixel of their image
     fed_noise: tuple[float, ...]  # per step: var(z_t - a_t z_0) / s_t^2 over foreground latents
 
@@ -70,108 +71,135 @@ def check_views_fit_denoiser(views: Views, denoiser: Denoiser) -> None:
         )
 
 
-def prepare_texture_sync(views: Views, denoiser: Denoiser, latent_texture_size: int) -> TextureSync:
-    """The one-time set-up of a run (texel layout, visibility, gather); reusable across runs."""
+def prepare_texture_sync(views: Views, denoiser: Denoiser, latent_texture_size: int, x0_gather: str = "bilinear") -> TextureSync:
+    """The one-time set-up of a run (texel layout, visibility, gather); reusable across runs with
+    the same texture size and gather."""
     check_views_fit_denoiser(views, denoiser)
-    return build_texture_sync(views, latent_texture_size, latent_frame_keyframes(views.num_keyframes, denoiser.temporal_compression))
+    keyframes = latent_frame_keyframes(views.num_keyframes, denoiser.temporal_compression)
+    return build_texture_sync(views, latent_texture_size, keyframes, x0_gather)
 
 
 def sample_synced(views: Views, denoiser: Denoiser, options: SamplerOptions, prompt: str = "", negative_prompt: str = "",
                   first_frame: torch.Tensor | None = None, texture_sync: TextureSync | None = None) -> SyncResult:
     check_views_fit_denoiser(views, denoiser)
-    sync = texture_sync or prepare_texture_sync(views, denoiser, options.latent_texture_size)
-    keyframes = sync.texel_map.keyframe_positions
-    if sync.texel_map.layout.texture_size != options.latent_texture_size:
-        raise ValueError("the prepared texture sync was built for another latent texture size")
+    sync = texture_sync or prepare_texture_sync(views, denoiser, options.latent_texture_size, options.x0_gather)
+    if sync.texel_map.layout.texture_size != options.latent_texture_size or sync.gather_mode != options.x0_gather:
+        raise ValueError("the prepared texture sync was built for another latent texture size or x0 gather")
     conditioning = denoiser.condition(views, prompt, negative_prompt, first_frame)
     schedule = denoiser.schedule(options.steps)
     steps, synced_steps, alphas = options.steps, options.synced_steps, options.alphas().tolist()
     generator = torch.Generator().manual_seed(int(options.seed))
-
+    keyframes = sync.texel_map.keyframe_positions
     mask = views.latent.mask[:, keyframes]  # (V, Kl, h, w)
-    num_views, num_latent_frames, size = mask.shape[0], mask.shape[1], mask.shape[-1]
-    shape = (num_views, num_latent_frames, denoiser.latent_channels, size, size)
+    shape = (mask.shape[0], mask.shape[1], denoiser.latent_channels, mask.shape[2], mask.shape[3])
+    background = _Background(options.background, denoiser, schedule, shape, mask, generator)
     scale = schedule.initial_noise_scale()
-    shares = reference_shares(sync.covered, options.blend_weight)
-    background_mix = shared_background_mix(mask)
 
-    def blend(rows: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        return blend_with_reference(rows, reference, sync.row_texel, shares)
-
-    background_shape = (num_latent_frames, size, size, shape[2])  # channel-last, as TextureSync.render takes it
-
-    def background_at(state: int, learned_state: torch.Tensor | None) -> torch.Tensor:
-        if options.background == "learned":
-            return learned_state
-        colours = solid_colour_latents(denoiser, options.background, num_views, generator)
-        noise = torch.randn(background_shape, generator=generator)
-        return noised_solid_background(colours, noise, *schedule.coefficients(state))
-
-    texture = learned = None
+    texture = None
     if synced_steps == 0:
         latents = scale * torch.randn(shape, generator=generator)
     else:
         texture = scale * torch.randn(sync.num_rows, shape[2], generator=generator)
-        if options.background == "learned":
-            learned = scale * torch.randn(background_shape, generator=generator)
-        latents = sync.render(texture, background_at(0, learned))
-
-    probe_generator = torch.Generator().manual_seed((int(options.seed) + 7919) % 2**64)
-    foreground_entries = mask[:, :, None].expand(shape).reshape(-1).nonzero()[:, 0]
-    probes = foreground_entries[torch.randint(foreground_entries.numel(), (NOISE_PROBES,), generator=probe_generator)] \
-        if foreground_entries.numel() else foreground_entries
-    probes = torch.unravel_index(probes, shape)  # indexes latents of any memory layout without a copy
+        latents = sync.render(texture, background.initial(scale))
+    probes = _noise_probes(mask, shape, options.seed)
     probe_history = torch.empty(steps, probes[0].numel())
+    shares = reference_shares(sync.covered, options.blend_weight)
 
     progress = host_hooks.progress(steps, "Tex4D synced sampling")
     for i in range(steps):
         host_hooks.check_interrupted()
-        (a, s), (a_next, s_next) = schedule.coefficients(i), schedule.coefficients(i + 1)
+        levels = (*schedule.coefficients(i), *schedule.coefficients(i + 1))
         probe_history[i] = latents[probes]
         x0 = _predict_views(denoiser, latents, i, conditioning, options.cfg, schedule)
         if i < synced_steps:
-            x0_texture = sync.aggregate(x0, alphas[i])
-            reference = combine_reference(x0_texture, sync.first_rows)
-            if options.method == "ablation_z_prev":
-                texture = sync.aggregate(uv_step(latents, x0, a, s, a_next, s_next), alphas[i])
-                if options.blend_on == "x0":
-                    # what the per-view steps would have given from the blended x0 (the step is linear in x0)
-                    texture = texture + (a_next - s_next * a / s) * (blend(x0_texture, reference) - x0_texture)
-            else:
-                if options.blend_on == "x0":
-                    x0_texture = blend(x0_texture, reference)
-                if options.method == "tex4d":
-                    texture = uv_step(texture, x0_texture, a, s, a_next, s_next)
-                else:  # ablation_eps_x0
-                    texture = recombine(x0_texture, sync.aggregate((latents - a * x0) / s, alphas[i]), a_next, s_next)
-            if options.blend_on == "noisy":
-                texture = blend(texture, reference)
-            if options.background == "learned":
-                learned = uv_step(learned, shared_background_x0(x0, background_mix), a, s, a_next, s_next)
-            latents = sync.render(texture, background_at(i + 1, learned))
+            texture = _step_texture(options, sync, shares, texture, latents, x0, alphas[i], levels)
+            latents = sync.render(texture, background.step(x0, i, levels))
         else:
-            latents = uv_step(latents, x0, a, s, a_next, s_next)
+            latents = uv_step(latents, x0, *levels)
         progress.update(i + 1, _preview(denoiser, x0))
 
     final_rows = texture if synced_steps == steps else sync.aggregate(latents, alphas[-1])
-    textures = sync.to_dense(final_rows, combine_reference(final_rows, sync.first_rows))
-    final_signal = schedule.coefficients(steps)[0]
     statistics = SyncStatistics(
         overlap=sync.texel_map.overlap(),
         coverage=sync.coverage(),
+        rows_read_by_several_views=sync.rows_read_by_several_views(),
         shared_pixel_fraction=sync.shared_pixel_fraction(),
-        fed_noise=_fed_noise(probe_history, latents[probes] / final_signal, schedule),
+        fed_noise=_fed_noise(probe_history, latents[probes] / schedule.coefficients(steps)[0], schedule),
     )
     return SyncResult(
-        latents=latents,
+        latents=latents.contiguous(),
         images=_decode_views(denoiser, latents, views.num_keyframes, views.rgb.image_size),
-        textures=textures,
+        textures=sync.to_dense(final_rows, combine_reference(final_rows, sync.first_rows)),
         layout=sync.layout,
         latent_keyframes=keyframes,
         texture_sync=sync,
         options=options,
         statistics=statistics,
     )
+
+
+def _step_texture(options: SamplerOptions, sync: TextureSync, shares: torch.Tensor, texture: torch.Tensor, latents: torch.Tensor,
+                  x0: torch.Tensor, alpha: float, levels: tuple[float, float, float, float]) -> torch.Tensor:
+    """One synchronised step of the texture rows, from the views' latents and x0 predictions."""
+    a, s, a_next, s_next = levels
+    x0_texture = sync.aggregate(x0, alpha)
+    reference = combine_reference(x0_texture, sync.first_rows)
+
+    def blend(rows: torch.Tensor) -> torch.Tensor:
+        return blend_with_reference(rows, reference, sync.row_texel, shares)
+
+    if options.method == "ablation_z_prev":
+        texture = sync.aggregate(uv_step(latents, x0, *levels), alpha)
+        if options.blend_on == "x0":
+            # what the per-view steps would have given from the blended x0 (the step is linear in x0)
+            texture = texture + (a_next - s_next * a / s) * (blend(x0_texture) - x0_texture)
+    else:
+        if options.blend_on == "x0":
+            x0_texture = blend(x0_texture)
+        if options.method == "tex4d":
+            texture = uv_step(texture, x0_texture, *levels)
+        else:  # ablation_eps_x0
+            texture = recombine(x0_texture, sync.aggregate((latents - a * x0) / s, alpha), a_next, s_next)
+    return blend(texture) if options.blend_on == "noisy" else texture
+
+
+class _Background:
+    """The background latents of a run, channel-last as TextureSync.render takes them."""
+
+    def __init__(self, mode: str, denoiser: Denoiser, schedule, shape: tuple[int, ...], mask: torch.Tensor, generator: torch.Generator):
+        self.mode, self.denoiser, self.schedule, self.generator = mode, denoiser, schedule, generator
+        self.num_views = shape[0]
+        self.shape = (shape[1], shape[3], shape[4], shape[2])  # (Kl, h, w, C)
+        self.mix = shared_background_mix(mask) if mode == "learned" else None
+        self.state = None
+
+    def initial(self, scale: float) -> torch.Tensor:
+        if self.mode == "learned":
+            self.state = scale * torch.randn(self.shape, generator=self.generator)
+            return self.state
+        return self._solid(0)
+
+    def step(self, x0: torch.Tensor, step: int, levels: tuple[float, float, float, float]) -> torch.Tensor:
+        """The background at the level of state step + 1."""
+        if self.mode == "learned":
+            self.state = uv_step(self.state, shared_background_x0(x0, self.mix), *levels)
+            return self.state
+        return self._solid(step + 1)
+
+    def _solid(self, state: int) -> torch.Tensor:
+        colours = solid_colour_latents(self.denoiser, self.mode, self.num_views, self.generator)
+        noise = torch.randn(self.shape, generator=self.generator)
+        return noised_solid_background(colours, noise, *self.schedule.coefficients(state))
+
+
+def _noise_probes(mask: torch.Tensor, shape: tuple[int, ...], seed: int) -> tuple[torch.Tensor, ...]:
+    """Indices (one tensor per dimension, usable on latents of any memory layout) of random
+    foreground latent entries, from their own generator so they do not change the sampling noise."""
+    foreground = mask[:, :, None].expand(shape).reshape(-1).nonzero()[:, 0]
+    if foreground.numel():
+        generator = torch.Generator().manual_seed((int(seed) + 7919) % 2**64)
+        foreground = foreground[torch.randint(foreground.numel(), (NOISE_PROBES,), generator=generator)]
+    return torch.unravel_index(foreground, shape)
 
 
 def _predict_views(denoiser: Denoiser, latents: torch.Tensor, step: int, conditioning, cfg: float, schedule) -> torch.Tensor:

@@ -36,6 +36,7 @@ MIN_COSINE = 1e-3  # keeps cos^alpha > 0 on foreground pixels seen edge-on
 @dataclass(frozen=True, eq=False)
 class TextureSync:
     texel_map: ViewTexelMap
+    gather_mode: str  # "bilinear" or "nearest" taps of the x0 gather
     full_layout_texels: int  # chart texels of the whole texture, before the restriction to read texels
     gather: torch.Tensor  # (E, G) sparse CSR float32: bilinear tap (or hidden-row pixel) weights
     gather_image: torch.Tensor  # (G,) int64 image v * K + k of each gathered pixel
@@ -93,6 +94,17 @@ class TextureSync:
         per_keyframe = torch.bincount(self.texel_map.entry_keyframe[self.covered], minlength=self.texel_map.num_keyframes)
         return float(per_keyframe.double().mean()) / max(self.full_layout_texels, 1)
 
+    def rows_read_by_several_views(self) -> float:
+        """Fraction of the rows that pixels read which pixels of two or more views read. Views meet in
+        the state only there; elsewhere each row's noise is seen by one view alone."""
+        num_views = self.texel_map.num_views
+        foreground = self.background_pixel == 0
+        view = torch.arange(self.pixel_source.numel()) // (self.pixel_source.numel() // num_views)
+        pairs = torch.unique(self.pixel_source[foreground] * num_views + view[foreground])
+        readers = torch.bincount(pairs // num_views, minlength=self.num_rows)
+        read = readers > 0
+        return float((readers >= 2).sum()) / max(int(read.sum()), 1)
+
     def shared_pixel_fraction(self) -> float:
         """Fraction of foreground pixels that read the same texel as another pixel of their image:
         those pixels get identical noise (large where the texture is too coarse for the views)."""
@@ -105,8 +117,15 @@ class TextureSync:
         return float(counts[counts > 1].sum()) / key.numel()
 
 
-def build_texture_sync(views: Views, texture_size: int, keyframes: torch.Tensor) -> TextureSync:
-    """Operators for the latent G-buffer of `views` at the keyframe positions `keyframes`."""
+GATHERS = ("bilinear", "nearest")
+
+
+def build_texture_sync(views: Views, texture_size: int, keyframes: torch.Tensor, x0_gather: str = "bilinear") -> TextureSync:
+    """Operators for the latent G-buffer of `views` at the keyframe positions `keyframes`. x0_gather:
+    "bilinear" samples each view at a texel's projection with the texel map's bilinear taps;
+    "nearest" takes only the tap nearest to it (the one with the largest bilinear weight)."""
+    if x0_gather not in GATHERS:
+        raise ValueError(f"unknown x0 gather {x0_gather!r}; choose one of {GATHERS}")
     if views.latent.uv is None or views.latent.cosine is None:
         raise ValueError("the synced sampler needs the full latent G-buffer (uv and cosine)")
     full_layout = rasterize_uv_layout(views.mesh, texture_size)
@@ -129,9 +148,12 @@ def build_texture_sync(views: Views, texture_size: int, keyframes: torch.Tensor)
     hidden = foreground & ~visible[pixel_row.clamp_max(num_rows - 1)]
     hidden_pixel = hidden.nonzero()[:, 0]
 
+    tap_weights = texel_map.pair_tap_weights
+    if x0_gather == "nearest":
+        tap_weights = torch.zeros_like(tap_weights).scatter_(1, tap_weights.argmax(dim=1, keepdim=True), 1.0)
     rows = torch.cat([pair_row[:, None].expand_as(tap_pixel).reshape(-1), pixel_row[hidden_pixel]])
     pixels = torch.cat([tap_pixel.reshape(-1), hidden_pixel])
-    weights = torch.cat([texel_map.pair_tap_weights.reshape(-1), torch.ones(hidden_pixel.numel())])
+    weights = torch.cat([tap_weights.reshape(-1), torch.ones(hidden_pixel.numel())])
     keep = weights > 0
     rows, pixels, weights = rows[keep], pixels[keep], weights[keep]
     order = torch.argsort(rows, stable=True)
@@ -151,6 +173,7 @@ def build_texture_sync(views: Views, texture_size: int, keyframes: torch.Tensor)
     cosine = views.latent.cosine[:, keyframes].float().clamp(MIN_COSINE, 1.0).reshape(-1)
     return TextureSync(
         texel_map=texel_map,
+        gather_mode=x0_gather,
         full_layout_texels=full_layout.num_texels,
         gather=gather,
         gather_image=gathered // pixels_per_image,
