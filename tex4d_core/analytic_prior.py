@@ -71,7 +71,7 @@ class AnalyticPriorDenoiser(Denoiser):
         background_level: float = 0.0,
         texture_seed: int = 0,
         schedule_name: str = "i2vgen_xl",
-        max_views_per_call: int = 8,
+        max_views_per_call: int = 1,
     ):
         if latent_channels < 3:
             raise ValueError("the analytic prior decodes to RGB and needs at least 3 latent channels")

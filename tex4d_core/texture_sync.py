@@ -10,8 +10,8 @@ Render: one gather. Every pixel reads its texel's row (nearest lookup) or, on th
 the background latent; this is Eq. 8 and the rendering of ViewTexelMap.render_entries in one pass.
 
 Aggregate: the paper's Eq. 3, with each pixel weighted by cos^alpha of its own view angle (the
-latent G-buffer's cosine map), gathered bilinearly by the texel map's pairs, divided by the
-gathered weights. The gather has no alpha in it, so it is one sparse matrix built once although
+latent G-buffer's cosine map), gathered through the texel map's pairs (their bilinear taps, or
+only the nearest of them), divided by the gathered weights. The gather has no alpha in it, so it is one sparse matrix built once although
 alpha ramps every step; its columns are only the foreground pixels the taps touch, which keeps
 the product in cache. A row that a pixel reads but whose surface point the texel-centric gather
 found hidden in that keyframe (silhouettes, grazing faces) gathers the pixels that read it
