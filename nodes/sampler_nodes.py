@@ -84,15 +84,15 @@ class SyncedVideoSampler(Tex4DNode):
                 "background": (list(BACKGROUNDS), {"default": defaults.background, "tooltip": "learned: a shared background latent the model denoises (the paper); white; random: random solid colours each step (SyncMVD)."}),
                 "sync_end": ("FLOAT", {"default": defaults.sync_end, "min": 0.0, "max": 1.0, "step": 0.01, "tooltip": "Fraction of the steps that are synchronised; after it views step on their own (SyncMVD's mvd_end)."}),
                 "method": (list(METHODS), {"default": defaults.method, "tooltip": "tex4d, or an ablation for comparison: eps and x0 aggregated (Fig. 4a), z_{t-1} aggregated (Fig. 4b), independent views."}),
-                "x0_gather": (list(X0_GATHERS), {"default": defaults.x0_gather, "tooltip": "How each view is sampled where a texel projects when x0 is aggregated: bilinear (smooth) or nearest pixel (keeps detail over many steps)."}),
             },
             "optional": {
+                "x0_gather": (list(X0_GATHERS), {"default": defaults.x0_gather, "tooltip": "How each view is sampled where a texel projects when x0 is aggregated: bilinear (the default) or its nearest pixel only."}),
                 "first_frame": ("IMAGE", {"tooltip": "First-frame image for image-to-video backends (e.g. I2VGen-XL); its first image is used."}),
             },
         }
 
     def sample(self, views, denoiser, prompt, negative_prompt, seed, steps, cfg, lambda_blend, alpha, latent_texture_size,
-               blend_on, background, sync_end, method, x0_gather, first_frame=None):
+               blend_on, background, sync_end, method, first_frame=None, x0_gather="bilinear"):
         options = SamplerOptions(
             steps=int(steps), seed=int(seed), cfg=float(cfg), blend_weight=float(lambda_blend), alpha=str(alpha),
             latent_texture_size=int(latent_texture_size), blend_on=blend_on, background=background,
