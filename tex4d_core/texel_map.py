@@ -355,47 +355,53 @@ def _visible_pairs(
     one bilinear tap on the texel's own surface. mask/depth_image are this keyframe's (V, H, W)."""
     import open3d as o3d
 
-    size = mask.shape[-1]
+    num_views, size = rig.num_views, mask.shape[-1]
     points = layout.positions(vertices)[texels]
     normals = layout.normals(vertices)[texels]
-    scene = _raycasting_scene(vertices, layout.faces)
     occlusion_tolerance = OCCLUSION_TOLERANCE * max(float((vertices.amax(0) - vertices.amin(0)).norm()), 1e-12)
-    forward, centres = rig.rotations()[:, 2], rig.positions()
-    all_xy, all_depth = rig.project(points, size)  # (V, n, 2), (V, n)
-    all_cosine = (normals[None] * rig.view_directions_to_camera(points)).sum(-1)  # (V, n)
 
-    parts = []
-    for v in range(rig.num_views):
-        xy, depth, cosine = all_xy[v], all_depth[v], all_cosine[v]
-        inside = (xy >= 0).all(-1) & (xy < size).all(-1)
-        index = ((cosine > 0) & (depth > 0) & inside).nonzero()[:, 0]
-        point, xy, depth, cosine = points[index], xy[index], depth[index], cosine[index]
+    # Every (texel, view) at once, as (n, V) tables: one matrix product gives all camera coordinates.
+    rotation, centres = rig.rotations(), rig.positions()
+    forward = rotation[:, 2]
+    camera = (points @ rotation.reshape(3 * num_views, 3).T).view(-1, num_views, 3)
+    camera -= (rotation @ centres[:, :, None])[:, :, 0]
+    depth = camera[..., 2]
+    if rig.projection == "perspective":
+        xy = camera[..., :2] / depth.clamp_min(1e-8)[..., None] * rig.focal_length(size) + size / 2
+        # cos = n . (centre - p) / |centre - p|, and |centre - p| is the camera-space length.
+        cosine = (normals @ centres.T - (normals * points).sum(-1, keepdim=True)) / camera.norm(dim=-1).clamp_min(1e-12)
+    else:
+        xy = camera[..., :2] / rig.ortho_half_extent * (size / 2) + size / 2
+        cosine = normals @ (-forward).T
+    candidate = (cosine > 0) & (depth > 0) & (xy >= 0).all(-1) & (xy < size).all(-1)
+    row, view = candidate.nonzero(as_tuple=True)  # sorted by (texel, view)
+    point, xy, depth, cosine = points[row], xy[row, view], depth[row, view], cosine[row, view]
 
-        # The ray stops short of the point by the tolerance: any hit on the way means occluded.
-        origin = centres[v].expand_as(point) if rig.projection == "perspective" else point - depth[:, None] * forward[v]
-        reach = point - origin
-        distance = reach.norm(dim=-1, keepdim=True)
-        shortened = reach * ((distance - occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
-        rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
-        unoccluded = ~torch.from_numpy(scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
-        index, xy, depth, cosine = index[unoccluded], xy[unoccluded], depth[unoccluded], cosine[unoccluded]
+    # The ray stops short of the point by the tolerance: any hit on the way means occluded.
+    origin = centres[view] if rig.projection == "perspective" else point - depth[:, None] * forward[view]
+    reach = point - origin
+    distance = reach.norm(dim=-1, keepdim=True)
+    shortened = reach * ((distance - occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
+    rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
+    scene = _raycasting_scene(vertices, layout.faces)
+    unoccluded = ~torch.from_numpy(scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
+    row, view, xy, depth, cosine = row[unoccluded], view[unoccluded], xy[unoccluded], depth[unoccluded], cosine[unoccluded]
 
-        taps, weights = _bilinear_taps(xy, size)
-        safe_taps = taps.clamp_min(0)
-        # A tap counts where its pixel sees this texel's surface, not background or another surface.
-        slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
-        tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + occlusion_tolerance
-        on_surface = (taps >= 0) & mask[v].reshape(-1)[safe_taps]
-        on_surface &= (depth_image[v].reshape(-1)[safe_taps] - depth[:, None]).abs() <= tolerance[:, None]
-        weights = torch.where(on_surface, weights, 0.0)
-        total = weights.sum(-1)
-        keep = total > 0
-        parts.append((texels[index[keep]], torch.full((int(keep.sum()),), v), torch.where(on_surface, taps, 0)[keep],
-                      (weights / total.clamp_min(1e-12)[:, None])[keep], cosine[keep]))
-
-    texel, view, taps, weights, cosine = (torch.cat(column) for column in zip(*parts))
-    order = torch.argsort(texel * rig.num_views + view)
-    return (torch.full_like(texel, keyframe), texel[order], view[order], taps[order], weights[order].float(), cosine[order].float())
+    taps, weights = _bilinear_taps(xy, size)
+    safe_taps = taps.clamp_min(0)
+    # A tap counts where its pixel sees this texel's surface, not background or another surface.
+    slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
+    tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + occlusion_tolerance
+    pixel_of_view = view[:, None] * (size * size) + safe_taps
+    on_surface = (taps >= 0) & mask.reshape(-1)[pixel_of_view]
+    on_surface &= (depth_image.reshape(-1)[pixel_of_view] - depth[:, None]).abs() <= tolerance[:, None]
+    weights = torch.where(on_surface, weights, 0.0)
+    total = weights.sum(-1)
+    keep = total > 0
+    return (
+        torch.full((int(keep.sum()),), keyframe, dtype=torch.int64), texels[row[keep]], view[keep],
+        torch.where(on_surface, taps, 0)[keep], (weights[keep] / total[keep, None]).float(), cosine[keep].float(),
+    )
 
 
 def _bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -403,14 +409,13 @@ def _bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Ten
     (P, 4), -1 outside the image, and their bilinear weights (P, 4)."""
     shifted = xy - 0.5  # pixel (i, j) has its centre at (j + 0.5, i + 0.5)
     base = torch.floor(shifted)
-    fraction = shifted - base
-    col0, row0 = base[:, 0].long(), base[:, 1].long()
-    fx, fy = fraction[:, 0], fraction[:, 1]
-    cols = torch.stack([col0, col0 + 1, col0, col0 + 1], -1)
-    rows = torch.stack([row0, row0, row0 + 1, row0 + 1], -1)
-    weights = torch.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], -1)
-    inside = (cols >= 0) & (cols < size) & (rows >= 0) & (rows < size)
-    return torch.where(inside, rows * size + cols, -1), torch.where(inside, weights, 0.0)
+    fx, fy = (shifted - base).unbind(-1)
+    col0, row0 = base.to(torch.int64).unbind(-1)
+    left, right, top, bottom = col0 >= 0, col0 < size - 1, row0 >= 0, row0 < size - 1
+    inside = torch.stack([left & top, right & top, left & bottom, right & bottom], -1)
+    flat = (row0 * size + col0)[:, None] + torch.tensor([0, 1, size, size + 1])
+    weights = (torch.stack([1 - fy, fy], -1)[:, :, None] * torch.stack([1 - fx, fx], -1)[:, None, :]).reshape(-1, 4)
+    return flat.masked_fill_(~inside, -1), weights.masked_fill_(~inside, 0.0)
 
 
 def _pixel_footprint(rig: CameraRig, depth: torch.Tensor, size: int) -> torch.Tensor:
