@@ -1,7 +1,7 @@
 """Write a PNG grid of the depth videos RenderDepthViews makes: one row per view, one column per
 keyframe, in the depth-ControlNet convention the video model is conditioned on.
 
-    python benchmarks/depth_grid_preview.py /work/shared/assets/Fox.glb --animation Walk
+    python benchmarks/depth_grid_preview.py ../shared/assets/Fox.glb --animation Walk
     python benchmarks/depth_grid_preview.py                  # the built-in demo mesh
     python benchmarks/depth_grid_preview.py FILE --interval 3 --resolution 128 --out output
 
