@@ -15,6 +15,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tex4d_host import run_workflow  # noqa: E402
+from tex4d_host.progress_display import ConsoleProgress  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "example_workflows" / "tex4d_basic.json"
 
@@ -29,7 +30,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         output_dir = args.output_dir or Path(scratch) / "output"
         start = time.perf_counter()
-        result = run_workflow(EXAMPLE, overrides=overrides, output_dir=output_dir, temp_dir=Path(scratch) / "temp")
+        result = run_workflow(EXAMPLE, overrides=overrides, output_dir=output_dir, temp_dir=Path(scratch) / "temp",
+                              console=ConsoleProgress())
         seconds = time.perf_counter() - start
     peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     print(f"\nexample workflow, paper shape, views {args.resolution}px: {seconds:.1f} s wall, "
