@@ -147,13 +147,15 @@ class MeshSequenceInfo(Tex4DNode):
     FUNCTION = "describe"
     RETURN_TYPES = ("STRING",)
     RETURN_NAMES = ("summary",)
+    OUTPUT_NODE = True
 
     @classmethod
     def INPUT_TYPES(cls):
         return {"required": {"mesh_sequence": MESH_SEQUENCE_INPUT}}
 
     def describe(self, mesh_sequence):
-        return (summarise(mesh_sequence),)
+        summary = summarise(mesh_sequence)
+        return {"ui": {"text": [summary]}, "result": (summary,)}
 
 
 NODE_CLASS_MAPPINGS, NODE_DISPLAY_NAME_MAPPINGS = register(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..tex4d_core.analytic_prior import SCHEDULES, AnalyticPriorDenoiser as AnalyticPrior
 from ..tex4d_core.sampler_options import BACKGROUNDS, BLEND_PLACEMENTS, METHODS, X0_GATHERS, SamplerOptions
-from ..tex4d_core.synced_sampler import sample_synced
+from ..tex4d_core.synced_sampler import describe_statistics, sample_synced
 from .node_base import Tex4DNode, register
 
 CATEGORY = "Tex4D/sampling"
@@ -100,7 +100,7 @@ class SyncedVideoSampler(Tex4DNode):
         )
         image = first_frame[:1] if first_frame is not None else None
         result = sample_synced(views, denoiser, options, prompt, negative_prompt, image)
-        return result, result.images
+        return {"ui": {"text": [describe_statistics(result.statistics)]}, "result": (result, result.images)}
 
 
 NODE_CLASS_MAPPINGS, NODE_DISPLAY_NAME_MAPPINGS = register(AnalyticPriorDenoiser, SyncedVideoSampler)

@@ -73,7 +73,9 @@ def test_converters_and_info_wrap_the_core_without_touching_inputs(comfy_root):
     (tri,) = _node_class("MeshSequenceFrameToTrimesh")().convert(sequence, 2, True)
     (single,) = _node_class("TrimeshToMeshSequence")().convert(tri, 24.0)
     assert single.num_frames == 1 and single.num_vertices == sequence.num_vertices
-    (summary,) = _node_class("MeshSequenceInfo")().describe(sequence)
+    shown = _node_class("MeshSequenceInfo")().describe(sequence)
+    (summary,) = shown["result"]
+    assert shown["ui"]["text"] == [summary]
     assert "frames: 4 at 24 fps" in summary and f"faces: {sequence.num_faces}" in summary and "uvs: no" in summary
     assert torch.equal(sequence.vertices, before)
     with pytest.raises(Tex4DInputError) as error:

@@ -39,7 +39,9 @@ def analytic(spatial_compression=2):
 
 
 def test_sampler_node_returns_view_major_decoded_views(views):
-    result, images = _node("SyncedVideoSampler").sample(views, analytic(), **sampler_settings())
+    shown = _node("SyncedVideoSampler").sample(views, analytic(), **sampler_settings())
+    result, images = shown["result"]
+    assert shown["ui"]["text"][0].startswith("texture coverage ")
     assert images.shape == (views.num_views * views.num_keyframes, 32, 32, 3)
     assert images.dtype == torch.float32 and 0 <= float(images.min()) and float(images.max()) <= 1
     assert result.latents.shape == (views.num_views, views.num_keyframes, 4, 16, 16)

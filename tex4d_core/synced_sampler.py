@@ -46,6 +46,13 @@ class SyncStatistics:
     fed_noise: tuple[float, ...]  # per step: var(z_t - a_t z_0) / s_t^2 over foreground latents
 
 
+def describe_statistics(statistics: SyncStatistics) -> str:
+    """One line a user can read in the node: how well the views met in the latent texture."""
+    fed = sum(statistics.fed_noise) / len(statistics.fed_noise) if statistics.fed_noise else float("nan")
+    return (f"texture coverage {statistics.coverage:.1%}, overlap (texels seen by 2+ views) {statistics.overlap:.1%}, "
+            f"noise fed to the model {fed:.2f}x a single view's (mean over steps)")
+
+
 @dataclass(frozen=True, eq=False)
 class SyncResult:
     """The TEX4D_SYNC_RESULT socket."""
