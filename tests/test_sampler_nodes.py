@@ -41,7 +41,7 @@ def analytic(spatial_compression=2):
 def test_sampler_node_returns_view_major_decoded_views(views):
     shown = _node("SyncedVideoSampler").sample(views, analytic(), **sampler_settings())
     result, images = shown["result"]
-    assert shown["ui"]["text"][0].startswith("texture coverage ")
+    assert shown["ui"]["text"][0].startswith("texels seen by 2+ views: ")
     assert images.shape == (views.num_views * views.num_keyframes, 32, 32, 3)
     assert images.dtype == torch.float32 and 0 <= float(images.min()) and float(images.max()) <= 1
     assert result.latents.shape == (views.num_views, views.num_keyframes, 4, 16, 16)

@@ -47,10 +47,13 @@ class SyncStatistics:
 
 
 def describe_statistics(statistics: SyncStatistics) -> str:
-    """One line a user can read in the node: how well the views met in the latent texture."""
-    fed = sum(statistics.fed_noise) / len(statistics.fed_noise) if statistics.fed_noise else float("nan")
-    return (f"texture coverage {statistics.coverage:.1%}, overlap (texels seen by 2+ views) {statistics.overlap:.1%}, "
-            f"noise fed to the model {fed:.2f}x a single view's (mean over steps)")
+    """One line a user can read in the node: how well the views met in the latent texture, and
+    whether the model was fed the noise level it expects (1.0; the median over steps, since the
+    last steps divide by a tiny noise level)."""
+    fed = statistics.fed_noise
+    median_fed = sorted(fed)[len(fed) // 2] if fed else float("nan")
+    return (f"texels seen by 2+ views: {statistics.overlap:.1%}; "
+            f"noise fed to the model vs expected: {median_fed:.2f} (median over steps)")
 
 
 @dataclass(frozen=True, eq=False)
