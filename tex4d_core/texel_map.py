@@ -198,13 +198,13 @@ class ViewTexelMap:
         columns into the flattened (V*K*H*W) pixels), and the matrix size; alpha only changes values."""
         rows = self.num_entries
         columns = self.num_views * self.num_keyframes * self.image_size**2
-        image = self.pair_view * self.num_keyframes + self.pair_keyframe
-        pixels = image[:, None] * (self.image_size * self.image_size) + self.pair_taps
         # int32 indices where they fit: MKL's sparse product is faster with them.
-        index_type = torch.int32 if max(columns, pixels.numel()) < 2**31 else torch.int64
+        index_type = torch.int32 if max(columns, self.pair_taps.numel()) < 2**31 else torch.int64
+        image = (self.pair_view * self.num_keyframes + self.pair_keyframe).to(index_type)
+        pixels = image[:, None] * (self.image_size * self.image_size) + self.pair_taps.to(index_type)
         crow = torch.zeros(rows + 1, dtype=torch.int64)
         crow[1:] = torch.cumsum(torch.bincount(self._pair_row, minlength=rows) * 4, 0)
-        return crow.to(index_type), pixels.reshape(-1).to(index_type), (rows, columns)
+        return crow.to(index_type), pixels.view(-1), (rows, columns)
 
     @cached_property
     def _gather_cache(self) -> dict:
@@ -299,7 +299,7 @@ def build_view_texel_map(
         not_seen_yet &= ~seen
         parts.append(pairs)
         progress.update(k + 1)
-    keyframe, texel, view, taps, tap_weights, cosine = (torch.cat(column) for column in zip(*parts))
+    keyframe, texel, view, taps, tap_weights, cosine = (_concatenated(column) for column in zip(*parts))
     return ViewTexelMap(
         image_size=gbuffer.image_size,
         num_views=views.num_views,
@@ -315,6 +315,11 @@ def build_view_texel_map(
         keyframe_positions=positions,
         entries=torch.cat(entries) if rendered_entries_only else None,
     )
+
+
+def _concatenated(parts: Sequence[torch.Tensor]) -> torch.Tensor:
+    """torch.cat, without copying a single part (a bake's one-keyframe maps hold ~100 MB of pairs)."""
+    return parts[0] if len(parts) == 1 else torch.cat(list(parts))
 
 
 def _pixel_texels(uv: torch.Tensor, mask: torch.Tensor, layout: TexelLayout) -> torch.Tensor:
@@ -352,13 +357,51 @@ def _visible_pairs(
     """(keyframe, texel, view, taps, tap weights, cosine) of one keyframe's pairs among `texels`,
     sorted by (texel, view): texels facing the view, inside its image, not occluded (an open3d ray
     from the camera towards the texel's surface point meets nothing before it), with at least
-    one bilinear tap on the texel's own surface. mask/depth_image are this keyframe's (V, H, W)."""
+    one bilinear tap on the texel's own surface. mask/depth_image are this keyframe's (V, H, W).
+
+    The texels go in batches of TEXELS_PER_BATCH: a full (T, V) table is gigabytes of
+    temporaries, which cost more to allocate and page in than to compute."""
+    occlusion_tolerance = OCCLUSION_TOLERANCE * max(float((vertices.amax(0) - vertices.amin(0)).norm()), 1e-12)
+    frame = _KeyframeSurface(
+        vertices=vertices,
+        vertex_normals=layout.welded_vertex_normals(vertices),
+        scene=_raycasting_scene(vertices, layout.faces),
+        occlusion_tolerance=occlusion_tolerance,
+        mask=mask.reshape(-1),
+        depth=depth_image.reshape(-1),
+        size=mask.shape[-1],
+    )
+    batches = [_visible_pairs_of_batch(rig, layout, frame, batch) for batch in texels.split(TEXELS_PER_BATCH)]
+    texel, view, taps, weights, cosine = (_concatenated(column) for column in zip(*batches))
+    return torch.full((texel.numel(),), keyframe, dtype=torch.int64), texel, view, taps, weights, cosine
+
+
+# Texels per batch in _visible_pairs: its (n, V) temporaries stay a few MB each.
+TEXELS_PER_BATCH = 65_536
+
+
+@dataclass(frozen=True, eq=False)
+class _KeyframeSurface:
+    """What every batch of one keyframe's visibility test reads."""
+
+    vertices: torch.Tensor  # (N, 3) float32
+    vertex_normals: torch.Tensor  # (N, 3) layout.welded_vertex_normals(vertices)
+    scene: object  # open3d RaycastingScene of the mesh at this keyframe
+    occlusion_tolerance: float
+    mask: torch.Tensor  # (V*H*W,) bool foreground
+    depth: torch.Tensor  # (V*H*W,) camera depth
+    size: int  # H = W
+
+
+def _visible_pairs_of_batch(
+    rig: CameraRig, layout: TexelLayout, frame: _KeyframeSurface, texels: torch.Tensor
+) -> tuple[torch.Tensor, ...]:
+    """(texel, view, taps, tap weights, cosine) of the visible pairs among `texels`, as _visible_pairs."""
     import open3d as o3d
 
-    num_views, size = rig.num_views, mask.shape[-1]
-    points = layout.positions(vertices)[texels]
-    normals = layout.normals(vertices)[texels]
-    occlusion_tolerance = OCCLUSION_TOLERANCE * max(float((vertices.amax(0) - vertices.amin(0)).norm()), 1e-12)
+    num_views, size = rig.num_views, frame.size
+    points = layout.positions(frame.vertices, texels)
+    normals = layout.normals(frame.vertices, texels, frame.vertex_normals)
 
     # Every (texel, view) at once, as (n, V) tables: one matrix product gives all camera coordinates.
     rotation, centres = rig.rotations(), rig.positions()
@@ -374,46 +417,57 @@ def _visible_pairs(
         xy = camera[..., :2] / rig.ortho_half_extent * (size / 2) + size / 2
         cosine = normals @ (-forward).T
     candidate = (cosine > 0) & (depth > 0) & (xy >= 0).all(-1) & (xy < size).all(-1)
-    row, view = candidate.nonzero(as_tuple=True)  # sorted by (texel, view)
-    point, xy, depth, cosine = points[row], xy[row, view], depth[row, view], cosine[row, view]
+    pair = candidate.view(-1).nonzero()[:, 0]  # flat (texel, view) index, so sorted by (texel, view)
+    row, view = pair // num_views, pair % num_views
+    xy = xy.reshape(-1, 2).index_select(0, pair)
+    depth = camera.view(-1, 3).index_select(0, pair)[:, 2]
+    cosine = cosine.reshape(-1).index_select(0, pair)
 
-    # The ray stops short of the point by the tolerance: any hit on the way means occluded.
-    origin = centres[view] if rig.projection == "perspective" else point - depth[:, None] * forward[view]
-    reach = point - origin
-    distance = reach.norm(dim=-1, keepdim=True)
-    shortened = reach * ((distance - occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
-    rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
-    scene = _raycasting_scene(vertices, layout.faces)
-    unoccluded = ~torch.from_numpy(scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
-    row, view, xy, depth, cosine = row[unoccluded], view[unoccluded], xy[unoccluded], depth[unoccluded], cosine[unoccluded]
-
+    # The tap test first: it is cheaper than a ray and rejects most occluded pairs already.
     taps, weights = _bilinear_taps(xy, size)
-    safe_taps = taps.clamp_min(0)
     # A tap counts where its pixel sees this texel's surface, not background or another surface.
     slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
-    tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + occlusion_tolerance
-    pixel_of_view = view[:, None] * (size * size) + safe_taps
-    on_surface = (taps >= 0) & mask.reshape(-1)[pixel_of_view]
-    on_surface &= (depth_image.reshape(-1)[pixel_of_view] - depth[:, None]).abs() <= tolerance[:, None]
+    tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + frame.occlusion_tolerance
+    index_type = torch.int32 if num_views * size * size < 2**31 else torch.int64
+    pixel_of_view = ((view.to(index_type) * (size * size))[:, None] + taps.clamp_min(0)).view(-1)
+    on_surface = (taps >= 0) & frame.mask.index_select(0, pixel_of_view).view(-1, 4)
+    on_surface &= (frame.depth.index_select(0, pixel_of_view).view(-1, 4) - depth[:, None]).abs() <= tolerance[:, None]
     weights = torch.where(on_surface, weights, 0.0)
     total = weights.sum(-1)
-    keep = total > 0
+    tapped = (total > 0).nonzero()[:, 0]
+
+    # The ray stops short of the point by the tolerance: any hit on the way means occluded.
+    ray_view = view.index_select(0, tapped)
+    point = points.index_select(0, row.index_select(0, tapped))
+    if rig.projection == "perspective":
+        origin = centres.index_select(0, ray_view)
+    else:
+        origin = point - depth.index_select(0, tapped)[:, None] * forward.index_select(0, ray_view)
+    reach = point - origin
+    distance = reach.norm(dim=-1, keepdim=True)
+    shortened = reach * ((distance - frame.occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
+    rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
+    occluded = torch.from_numpy(frame.scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
+    keep = tapped[~occluded]
+    total = total.index_select(0, keep)
     return (
-        torch.full((int(keep.sum()),), keyframe, dtype=torch.int64), texels[row[keep]], view[keep],
-        torch.where(on_surface, taps, 0)[keep], (weights[keep] / total[keep, None]).float(), cosine[keep].float(),
+        texels.index_select(0, row.index_select(0, keep)), view.index_select(0, keep),
+        torch.where(on_surface, taps, 0).index_select(0, keep).long(),
+        (weights.index_select(0, keep) / total[:, None]).float(), cosine.index_select(0, keep).float(),
     )
 
 
 def _bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Continuous pixel coordinates (P, 2) -> the 4 surrounding pixel centres as flat indices
-    (P, 4), -1 outside the image, and their bilinear weights (P, 4)."""
+    """Continuous pixel coordinates (P, 2) -> the 4 surrounding pixel centres as flat int32
+    indices (P, 4), -1 outside the image, and their bilinear weights (P, 4)."""
     shifted = xy - 0.5  # pixel (i, j) has its centre at (j + 0.5, i + 0.5)
     base = torch.floor(shifted)
-    fx, fy = (shifted - base).unbind(-1)
-    col0, row0 = base.to(torch.int64).unbind(-1)
+    fraction = shifted - base
+    col0, row0 = base.to(torch.int32).unbind(-1)
+    fx, fy = fraction.unbind(-1)
     left, right, top, bottom = col0 >= 0, col0 < size - 1, row0 >= 0, row0 < size - 1
     inside = torch.stack([left & top, right & top, left & bottom, right & bottom], -1)
-    flat = (row0 * size + col0)[:, None] + torch.tensor([0, 1, size, size + 1])
+    flat = (row0 * size + col0)[:, None] + torch.tensor([0, 1, size, size + 1], dtype=torch.int32)
     weights = (torch.stack([1 - fy, fy], -1)[:, :, None] * torch.stack([1 - fx, fx], -1)[:, None, :]).reshape(-1, 4)
     return flat.masked_fill_(~inside, -1), weights.masked_fill_(~inside, 0.0)
 

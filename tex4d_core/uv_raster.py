@@ -41,31 +41,55 @@ class TexelLayout:
     def num_texels(self) -> int:
         return int(self.texel_index.shape[0])
 
-    def positions(self, vertices: torch.Tensor) -> torch.Tensor:
-        """(N, 3) vertex positions of one frame -> (T, 3) surface points of the texels."""
-        corners = vertices[self.faces[self.face_ids]]  # (T, 3, 3)
-        return (corners * self.barycentrics.to(vertices)[..., None]).sum(1)
+    def positions(self, vertices: torch.Tensor, texels: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, 3) vertex positions of one frame -> (T, 3) surface points of the texels, or
+        (n, 3) of the compact ids `texels` only."""
+        return self._interpolate(vertices, *self._sample_points(texels))
 
-    def normals(self, vertices: torch.Tensor) -> torch.Tensor:
-        """(N, 3) -> (T, 3) unit normals: area-weighted vertex normals interpolated at the texels.
+    def normals(
+        self, vertices: torch.Tensor, texels: torch.Tensor | None = None, vertex_normals: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """(N, 3) -> (T, 3) unit normals: area-weighted vertex normals interpolated at the texels,
+        or (n, 3) at the compact ids `texels` only. `vertex_normals` may pass this frame's
+        welded_vertex_normals(vertices), when the caller asks for several sets of texels.
 
-        Vertices at the same position (split by a UV seam, or a pole) share one normal, so the
-        cosine weights do not jump across seams. Where the interpolated normal vanishes, the
-        face's own normal is used.
+        Where the interpolated normal vanishes, the face's own normal is used.
         """
+        smooth_per_vertex = self.welded_vertex_normals(vertices) if vertex_normals is None else vertex_normals
+        face_ids, barycentrics = self._sample_points(texels)
+        chosen = self._interpolate(smooth_per_vertex, face_ids, barycentrics)
+        vanished = (~(chosen.norm(dim=-1) > 1e-6)).nonzero()[:, 0]
+        if vanished.numel():
+            corners = vertices[self.faces[face_ids[vanished]]]
+            chosen[vanished] = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        length = chosen.norm(dim=-1, keepdim=True)
+        return torch.where(length > 0, chosen / length.clamp_min(1e-30), 0.0)
+
+    def welded_vertex_normals(self, vertices: torch.Tensor) -> torch.Tensor:
+        """(N, 3) -> (N, 3) area-weighted vertex normals (not normalised) in which vertices at the
+        same position (split by a UV seam, or a pole) share one normal, so the cosine weights do
+        not jump across seams."""
         extent = float((vertices.amax(0) - vertices.amin(0)).max()) if vertices.numel() else 0.0
         quantised = torch.round(vertices.double() / max(extent * WELD_TOLERANCE, 1e-30)).long()
         _, vertex_of_position = torch.unique(quantised, dim=0, return_inverse=True)
         representative = torch.zeros(int(vertex_of_position.max()) + 1, 3, dtype=vertices.dtype)
         representative[vertex_of_position] = vertices
-        smooth_per_vertex = vertex_normals(representative, vertex_of_position[self.faces])[vertex_of_position]
-        texel_faces = self.faces[self.face_ids]
-        smooth = (smooth_per_vertex[texel_faces] * self.barycentrics.to(vertices)[..., None]).sum(1)
-        corners = vertices[texel_faces]
-        geometric = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        chosen = torch.where(smooth.norm(dim=-1, keepdim=True) > 1e-6, smooth, geometric)
-        length = chosen.norm(dim=-1, keepdim=True)
-        return torch.where(length > 0, chosen / length.clamp_min(1e-30), torch.zeros_like(chosen))
+        return vertex_normals(representative, vertex_of_position[self.faces])[vertex_of_position]
+
+    def _sample_points(self, texels: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        if texels is None:
+            return self.face_ids, self.barycentrics
+        return self.face_ids.index_select(0, texels), self.barycentrics.index_select(0, texels)
+
+    def _interpolate(self, per_vertex: torch.Tensor, face_ids: torch.Tensor, barycentrics: torch.Tensor) -> torch.Tensor:
+        """(N, C) per-vertex values -> (n, C) at the points (face_ids, barycentrics), corner by
+        corner (gathering whole (n, 3, C) corner tables was 3x slower)."""
+        corners = self.faces.index_select(0, face_ids)
+        weights = barycentrics.to(per_vertex)
+        values = per_vertex.index_select(0, corners[:, 0]) * weights[:, 0:1]
+        values += per_vertex.index_select(0, corners[:, 1]) * weights[:, 1:2]
+        values += per_vertex.index_select(0, corners[:, 2]) * weights[:, 2:3]
+        return values
 
     def to_image(self, values: torch.Tensor, fill: float = 0.0) -> torch.Tensor:
         """(T, C) texel values -> (S, S, C) texture image, `fill` off the charts."""
