@@ -410,15 +410,16 @@ def _visible_pairs_of_batch(
     camera -= (rotation @ centres[:, :, None])[:, :, 0]
     depth = camera[..., 2]
     if rig.projection == "perspective":
-        xy = camera[..., :2] / depth.clamp_min(1e-8)[..., None] * rig.focal_length(size) + size / 2
+        xy = (camera[..., :2] / depth.clamp_min(1e-8)[..., None]).mul_(rig.focal_length(size)).add_(size / 2)
         # cos = n . (centre - p) / |centre - p|, and |centre - p| is the camera-space length.
-        cosine = (normals @ centres.T - (normals * points).sum(-1, keepdim=True)) / camera.norm(dim=-1).clamp_min(1e-12)
+        cosine = (normals @ centres.T).sub_((normals * points).sum(-1, keepdim=True)).div_(camera.norm(dim=-1).clamp_min_(1e-12))
     else:
         xy = camera[..., :2] / rig.ortho_half_extent * (size / 2) + size / 2
         cosine = normals @ (-forward).T
     candidate = (cosine > 0) & (depth > 0) & (xy >= 0).all(-1) & (xy < size).all(-1)
     pair = candidate.view(-1).nonzero()[:, 0]  # flat (texel, view) index, so sorted by (texel, view)
-    row, view = pair // num_views, pair % num_views
+    index_type = torch.int32 if num_views * size * size < 2**31 else torch.int64  # int32: half the memory traffic
+    view = pair.to(index_type) % num_views
     xy = xy.reshape(-1, 2).index_select(0, pair)
     depth = camera.view(-1, 3).index_select(0, pair)[:, 2]
     cosine = cosine.reshape(-1).index_select(0, pair)
@@ -428,8 +429,7 @@ def _visible_pairs_of_batch(
     # A tap counts where its pixel sees this texel's surface, not background or another surface.
     slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
     tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + frame.occlusion_tolerance
-    index_type = torch.int32 if num_views * size * size < 2**31 else torch.int64
-    pixel_of_view = ((view.to(index_type) * (size * size))[:, None] + taps.clamp_min(0)).view(-1)
+    pixel_of_view = ((view * (size * size))[:, None] + taps.clamp_min(0)).view(-1)
     on_surface = (taps >= 0) & frame.mask.index_select(0, pixel_of_view).view(-1, 4)
     on_surface &= (frame.depth.index_select(0, pixel_of_view).view(-1, 4) - depth[:, None]).abs() <= tolerance[:, None]
     weights = torch.where(on_surface, weights, 0.0)
@@ -437,8 +437,9 @@ def _visible_pairs_of_batch(
     tapped = (total > 0).nonzero()[:, 0]
 
     # The ray stops short of the point by the tolerance: any hit on the way means occluded.
+    row = pair.index_select(0, tapped) // num_views
     ray_view = view.index_select(0, tapped)
-    point = points.index_select(0, row.index_select(0, tapped))
+    point = points.index_select(0, row)
     if rig.projection == "perspective":
         origin = centres.index_select(0, ray_view)
     else:
@@ -448,12 +449,12 @@ def _visible_pairs_of_batch(
     shortened = reach * ((distance - frame.occlusion_tolerance).clamp_min(0) / distance.clamp_min(1e-12))
     rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
     occluded = torch.from_numpy(frame.scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
-    keep = tapped[~occluded]
-    total = total.index_select(0, keep)
+    visible = (~occluded).nonzero()[:, 0]
+    keep = tapped.index_select(0, visible)
+    taps = torch.where(on_surface.index_select(0, keep), taps.index_select(0, keep), 0)
     return (
-        texels.index_select(0, row.index_select(0, keep)), view.index_select(0, keep),
-        torch.where(on_surface, taps, 0).index_select(0, keep).long(),
-        (weights.index_select(0, keep) / total[:, None]).float(), cosine.index_select(0, keep).float(),
+        texels.index_select(0, row.index_select(0, visible)), ray_view.index_select(0, visible).long(), taps.long(),
+        (weights.index_select(0, keep) / total.index_select(0, keep)[:, None]).float(), cosine.index_select(0, keep).float(),
     )
 
 
