@@ -367,8 +367,8 @@ def _visible_pairs(
         vertex_normals=layout.welded_vertex_normals(vertices),
         scene=_raycasting_scene(vertices, layout.faces),
         occlusion_tolerance=occlusion_tolerance,
-        mask=mask.reshape(-1),
-        depth=depth_image.reshape(-1),
+        # Background at infinite depth fails the tap depth test: one gather instead of mask and depth.
+        surface_depth=torch.where(mask, depth_image, torch.inf).reshape(-1),
         size=mask.shape[-1],
     )
     batches = [_visible_pairs_of_batch(rig, layout, frame, batch) for batch in texels.split(TEXELS_PER_BATCH)]
@@ -388,8 +388,7 @@ class _KeyframeSurface:
     vertex_normals: torch.Tensor  # (N, 3) layout.welded_vertex_normals(vertices)
     scene: object  # open3d RaycastingScene of the mesh at this keyframe
     occlusion_tolerance: float
-    mask: torch.Tensor  # (V*H*W,) bool foreground
-    depth: torch.Tensor  # (V*H*W,) camera depth
+    surface_depth: torch.Tensor  # (V*H*W,) camera depth of the foreground pixels, inf on the background
     size: int  # H = W
 
 
@@ -430,8 +429,8 @@ def _visible_pairs_of_batch(
     slope = ((1 - cosine.square()).clamp_min(0).sqrt() / cosine).clamp_max(MAX_SLOPE)
     tolerance = TAP_DEPTH_FOOTPRINTS * _pixel_footprint(rig, depth, size) * (1 + slope) + frame.occlusion_tolerance
     pixel_of_view = ((view * (size * size))[:, None] + taps.clamp_min(0)).view(-1)
-    on_surface = (taps >= 0) & frame.mask.index_select(0, pixel_of_view).view(-1, 4)
-    on_surface &= (frame.depth.index_select(0, pixel_of_view).view(-1, 4) - depth[:, None]).abs() <= tolerance[:, None]
+    on_surface = (frame.surface_depth.index_select(0, pixel_of_view).view(-1, 4) - depth[:, None]).abs() <= tolerance[:, None]
+    on_surface &= taps >= 0
     weights = torch.where(on_surface, weights, 0.0)
     total = weights.sum(-1)
     tapped = (total > 0).nonzero()[:, 0]
