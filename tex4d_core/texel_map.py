@@ -33,6 +33,8 @@ OCCLUSION_TOLERANCE = 2e-3
 # pixel footprints (times 1 + tan(view angle), for the slope) of the texel's depth.
 TAP_DEPTH_FOOTPRINTS = 2.0
 MAX_SLOPE = 8.0
+# Texels per batch in the visibility test: its (n, V) temporaries stay a few MB each.
+TEXELS_PER_BATCH = 65_536
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,10 +376,6 @@ def _visible_pairs(
     batches = [_visible_pairs_of_batch(rig, layout, frame, batch) for batch in texels.split(TEXELS_PER_BATCH)]
     texel, view, taps, weights, cosine = (_concatenated(column) for column in zip(*batches))
     return torch.full((texel.numel(),), keyframe, dtype=torch.int64), texel, view, taps, weights, cosine
-
-
-# Texels per batch in _visible_pairs: its (n, V) temporaries stay a few MB each.
-TEXELS_PER_BATCH = 65_536
 
 
 @dataclass(frozen=True, eq=False)
