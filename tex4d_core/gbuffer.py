@@ -60,13 +60,16 @@ def _one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(previous)
 
 
-def _raycasting_scene(vertices: torch.Tensor, faces_uint32: np.ndarray):
+def raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor | np.ndarray):
+    """An open3d ray-casting scene of one frame; faces as a torch tensor or a numpy array
+    (a contiguous uint32 array, which open3d needs, is used without a copy)."""
     import open3d as o3d
 
+    faces = faces.detach().cpu().numpy() if isinstance(faces, torch.Tensor) else faces
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices.detach().cpu().numpy(), dtype=np.float32)),
-        o3d.core.Tensor.from_numpy(faces_uint32),
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(faces, dtype=np.uint32)),
     )
     return scene
 
@@ -187,7 +190,7 @@ def render_gbuffers(
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
             boxes = _ray_boxes(rig, frame_vertices[used_vertices], size)
             cast = o3d.core.Tensor.from_numpy(boxes.gather(rays).numpy())
-            hit = _raycasting_scene(frame_vertices, faces_uint32).cast_rays(cast)
+            hit = raycasting_scene(frame_vertices, faces_uint32).cast_rays(cast)
             t_hit = torch.from_numpy(hit["t_hit"].numpy())
             hit_rays = torch.isfinite(t_hit).nonzero()[:, 0]
             view, pixel = boxes.pixels(hit_rays, size)

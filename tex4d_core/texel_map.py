@@ -18,11 +18,11 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Sequence
 
-import numpy as np
 import torch
 
 from . import host_hooks
 from .cameras import CameraRig
+from .gbuffer import raycasting_scene
 from .uv_raster import TexelLayout, nearest_texel_of_uv
 from .views import GBuffer, Views
 
@@ -336,17 +336,6 @@ def _pixel_texels(uv: torch.Tensor, mask: torch.Tensor, layout: TexelLayout) -> 
     return compact
 
 
-def _raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor):
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices.numpy(), dtype=np.float32)),
-        o3d.core.Tensor.from_numpy(np.ascontiguousarray(faces.numpy(), dtype=np.uint32)),
-    )
-    return scene
-
-
 def _visible_pairs(
     rig: CameraRig,
     vertices: torch.Tensor,
@@ -367,7 +356,7 @@ def _visible_pairs(
     frame = _KeyframeSurface(
         vertices=vertices,
         vertex_normals=layout.welded_vertex_normals(vertices),
-        scene=_raycasting_scene(vertices, layout.faces),
+        scene=raycasting_scene(vertices, layout.faces),
         occlusion_tolerance=occlusion_tolerance,
         # Background at infinite depth fails the tap depth test: one gather instead of mask and depth.
         surface_depth=torch.where(mask, depth_image, torch.inf).reshape(-1),
