@@ -74,12 +74,6 @@ class CameraRig:
         """Perspective focal length in pixels."""
         return (image_size / 2) / math.tan(math.radians(self.fov_deg) / 2)
 
-    def intrinsics(self, image_size: int) -> torch.Tensor:
-        """(V, 3, 3) pinhole intrinsics (perspective rigs only)."""
-        f, c = self.focal_length(image_size), image_size / 2
-        k = torch.tensor([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
-        return k.repeat(self.num_views, 1, 1)
-
     def to_camera(self, points: torch.Tensor) -> torch.Tensor:
         """World points (P, 3) or (V, P, 3) -> camera-space points (V, P, 3)."""
         extrinsic = self.world_to_camera().to(points.device, points.dtype)
@@ -118,15 +112,6 @@ class CameraRig:
             origins = centres[:, None, None] + (x[..., None] * s) * right[:, None, None] + (y[..., None] * s) * down[:, None, None]
             directions = forward[:, None, None].expand_as(origins)
         return origins.contiguous(), directions.contiguous()
-
-    def view_directions_to_camera(self, points: torch.Tensor) -> torch.Tensor:
-        """Unit vectors from world points (P, 3) or (V, P, 3) towards each camera, (V, P, 3)."""
-        if points.dim() == 2:
-            points = points.expand(self.num_views, -1, -1)
-        if self.projection == "perspective":
-            towards = self.positions().to(points)[:, None] - points
-            return towards / towards.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-        return (-self.rotations()[:, 2].to(points))[:, None].expand_as(points)
 
 
 def framed_rig(

@@ -24,10 +24,3 @@ class Tex4DInputError(ValueError):
 
 class Tex4DInterrupted(Exception):
     """The user asked the host to stop; raised at the next step boundary."""
-
-
-class MissingDependencyError(ImportError):
-    """An optional dependency needed by one node is not installed."""
-
-    def __init__(self, package: str, needed_for: str, install_hint: str):
-        super().__init__(f"{needed_for} needs the Python package '{package}', which is not installed. {install_hint}")

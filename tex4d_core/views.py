@@ -57,7 +57,3 @@ class Views:
     @property
     def latent_downscale(self) -> int:
         return self.rgb.image_size // self.latent.image_size
-
-    def keyframe_vertices(self) -> torch.Tensor:
-        """(K, N, 3) vertex positions at the keyframes."""
-        return self.mesh.vertices[self.keyframes]
