@@ -186,11 +186,16 @@ def test_restriction_to_rendered_texels_keeps_ids_consistent(sphere):
     keep[original] = True
     selected = keep[full.pair_texel]
     assert torch.equal(original[restricted.pair_texel], full.pair_texel[selected])
-    for name in ("pair_keyframe", "pair_view", "pair_taps"):
-        assert torch.equal(getattr(restricted, name), getattr(full, name)[selected]), name
-    # Floats agree to rounding (vectorised kernels may round the last bit differently).
+    assert_pairs_equal(restricted, full, selected, ("pair_keyframe", "pair_view", "pair_taps"))
+
+
+def assert_pairs_equal(part, whole, selected, exact_fields):
+    """The pairs of `part` are `whole`'s `selected` pairs: index fields exactly, floats to rounding
+    (vectorised kernels may round the last bit differently)."""
+    for name in exact_fields:
+        assert torch.equal(getattr(part, name), getattr(whole, name)[selected]), name
     for name in ("pair_tap_weights", "pair_cosine"):
-        assert torch.allclose(getattr(restricted, name), getattr(full, name)[selected], atol=1e-6), name
+        assert torch.allclose(getattr(part, name), getattr(whole, name)[selected], atol=1e-6), name
 
 
 def test_a_keyframe_subset_is_that_keyframe_of_the_whole(sphere):
@@ -200,10 +205,7 @@ def test_a_keyframe_subset_is_that_keyframe_of_the_whole(sphere):
     assert torch.equal(second.pixel_texel[:, 0], full.pixel_texel[:, 1])
     selected = full.pair_keyframe == 1
     assert (second.pair_keyframe == 0).all()
-    for name in ("pair_texel", "pair_view", "pair_taps"):
-        assert torch.equal(getattr(second, name), getattr(full, name)[selected]), name
-    for name in ("pair_tap_weights", "pair_cosine"):
-        assert torch.allclose(getattr(second, name), getattr(full, name)[selected], atol=1e-6), name
+    assert_pairs_equal(second, full, selected, ("pair_texel", "pair_view", "pair_taps"))
 
 
 def test_rendered_entries_give_the_same_renders_and_x0_where_a_sampler_reads(sphere):

@@ -66,11 +66,15 @@ def open_gltf(path: str | Path, input_name: str = "path") -> GltfFile:
     try:
         status = path.stat()
     except OSError as error:
-        raise Tex4DInputError(input_name, f"cannot read {path}: {error.strerror or error}.",
-                              "Check that the file exists and is readable.") from error
+        raise _unreadable(path, error, input_name) from error
     document, raw_json, glb_binary = _parse_document(str(path), status.st_mtime_ns, status.st_size, input_name)
     buffers = tuple(_load_buffer(buffer, index, glb_binary, path, input_name) for index, buffer in enumerate(document.buffers))
     return GltfFile(document=document, raw_json=raw_json, buffers=buffers, path=path, input_name=input_name)
+
+
+def _unreadable(path: Path, error: OSError, input_name: str) -> Tex4DInputError:
+    return Tex4DInputError(input_name, f"cannot read {path}: {error.strerror or error}.",
+                           "Check that the file exists and is readable.")
 
 
 @functools.lru_cache(maxsize=8)
@@ -79,8 +83,7 @@ def _parse_document(path_text: str, modified_ns: int, size: int, input_name: str
     try:
         data = path.read_bytes()
     except OSError as error:
-        raise Tex4DInputError(input_name, f"cannot read {path}: {error.strerror or error}.",
-                              "Check that the file exists and is readable.") from error
+        raise _unreadable(path, error, input_name) from error
     try:
         json_text, glb_binary = _split_container(data)
         document = pygltflib.GLTF2.gltf_from_json(json_text)
