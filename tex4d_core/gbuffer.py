@@ -26,7 +26,8 @@ FULL_BYTES_PER_PIXEL = LEAN_BYTES_PER_PIXEL + 12 + 4 + 8 + 12  # normals, cosine
 UV_BYTES_PER_PIXEL = 8
 # Transient bytes per pixel of one keyframe (all views) while it is cast: the ray grids (origins,
 # directions, both together: 48), depth terms (8), the gathered rays (24), open3d's answer (t_hit, ids,
-# uvs, normals: 32) and index temporaries (48); full buffers add the surface attributes' temporaries.
+# uvs, normals: 32), hit flags, box temporaries and allocator slack (48; 1 GB measured against this
+# estimate's 1.1 GB for 7 x 24 views at 768); full buffers add the surface attributes' temporaries.
 CAST_BYTES_PER_PIXEL = 48 + 8 + 24 + 32 + 48
 SURFACE_BYTES_PER_PIXEL = 96
 
@@ -81,29 +82,19 @@ class _RayBoxes:
 
     boxes: tuple[tuple[int, int, int, int], ...]
 
-    @property
-    def counts(self) -> list[int]:
-        return [rows * cols for _, _, rows, cols in self.boxes]
+    def spans(self) -> Iterator[tuple[int, slice, slice, slice]]:
+        """Per view: (view, its rows, its columns, its rays' span in the cast)."""
+        start = 0
+        for view, (row, col, rows, cols) in enumerate(self.boxes):
+            yield view, slice(row, row + rows), slice(col, col + cols), slice(start, start + rows * cols)
+            start += rows * cols
 
     def gather(self, values: torch.Tensor) -> torch.Tensor:
         """(V, H, W, C) per-pixel values -> (R, C) in cast order."""
-        gathered = torch.empty(sum(self.counts), values.shape[-1], dtype=values.dtype)
-        start = 0
-        for view, (row, col, rows, cols) in enumerate(self.boxes):
-            gathered[start:start + rows * cols].view(rows, cols, -1).copy_(values[view, row:row + rows, col:col + cols])
-            start += rows * cols
+        gathered = torch.empty(sum(rows * cols for _, _, rows, cols in self.boxes), values.shape[-1], dtype=values.dtype)
+        for view, rows, cols, cast in self.spans():
+            gathered[cast].view(rows.stop - rows.start, cols.stop - cols.start, -1).copy_(values[view, rows, cols])
         return gathered
-
-    def pixels(self, ray_ids: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Increasing cast ray ids -> (view, row * size + column) of their pixels."""
-        ends = torch.tensor(self.counts).cumsum(0)
-        splits = [0] + torch.searchsorted(ray_ids, ends).tolist()
-        views, pixels = [], []
-        for view, (row, col, _, cols) in enumerate(self.boxes):
-            local = ray_ids[splits[view]:splits[view + 1]] - (int(ends[view]) - self.counts[view])
-            pixels.append((row + local // cols) * size + col + local % cols)
-            views.append(torch.full_like(local, view))
-        return torch.cat(views), torch.cat(pixels)
 
 
 def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
@@ -165,20 +156,21 @@ def render_gbuffers(
     rays = torch.cat([origins, directions], dim=-1)
     forward = rig.rotations()[:, 2][:, None, None]
     # camera z of origin + t * direction = depth_offset + t * depth_rate
-    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1).reshape(num_views, -1)
-    depth_rate = (directions * forward).sum(-1).reshape(num_views, -1)
-    flat_directions = directions.reshape(num_views, -1, 3)
+    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
+    depth_rate = (directions * forward).sum(-1)
 
-    # outputs as (V, K, H * W, ...): each keyframe's hits are written in place, no reordering at the end
-    shape = (num_views, num_keyframes, size * size)
+    shape = (num_views, num_keyframes, size, size)
     depth = torch.zeros(shape, dtype=torch.float32)
     mask = torch.zeros(shape, dtype=torch.bool)
+    surface_outputs = {}  # in _surface_at_hits' order
     if full:
-        normals = torch.zeros(shape + (3,), dtype=torch.float32)
-        cosine = torch.zeros(shape, dtype=torch.float32)
-        face_ids = torch.full(shape, -1, dtype=torch.int64)
-        barycentrics = torch.zeros(shape + (3,), dtype=torch.float32)
-        uv = torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None
+        surface_outputs = dict(
+            face_ids=torch.full(shape, -1, dtype=torch.int64),
+            barycentrics=torch.zeros(shape + (3,), dtype=torch.float32),
+            normals=torch.zeros(shape + (3,), dtype=torch.float32),
+            cosine=torch.zeros(shape, dtype=torch.float32),
+            uv=torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None,
+        )
 
     used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
     used_vertices[faces.reshape(-1)] = True
@@ -189,39 +181,30 @@ def render_gbuffers(
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
             boxes = _ray_boxes(rig, frame_vertices[used_vertices], size)
-            cast = o3d.core.Tensor.from_numpy(boxes.gather(rays).numpy())
-            hit = raycasting_scene(frame_vertices, faces_uint32).cast_rays(cast)
+            cast = boxes.gather(rays)
+            hit = raycasting_scene(frame_vertices, faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(cast.numpy()))
             t_hit = torch.from_numpy(hit["t_hit"].numpy())
-            hit_rays = torch.isfinite(t_hit).nonzero()[:, 0]
-            view, pixel = boxes.pixels(hit_rays, size)
-            at = (view, torch.full_like(view, k), pixel)
-            mask.index_put_(at, torch.ones_like(view, dtype=torch.bool))
-            depth.index_put_(at, depth_offset[view, pixel] + t_hit[hit_rays] * depth_rate[view, pixel])
+            hits = torch.isfinite(t_hit)
+            # Box by box, dense writes: far cheaper than scattering every hit to its pixel.
+            for view, rows, cols, span in boxes.spans():
+                box_hits = hits[span].view(rows.stop - rows.start, -1)
+                mask[view, k, rows, cols] = box_hits
+                depth[view, k, rows, cols] = torch.where(
+                    box_hits, depth_offset[view, rows, cols] + t_hit[span].view_as(box_hits) * depth_rate[view, rows, cols], 0.0)
             if full:
-                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -flat_directions[view, pixel], uvs)
-                for output, values in zip((face_ids, barycentrics, normals, cosine, uv), surface):
+                hit_rays = hits.nonzero()[:, 0]
+                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -cast[hit_rays, 3:], uvs)
+                # The cast holds the views in order and each box row-major, so the hits come in
+                # the order of the keyframe's mask pixels.
+                hit_pixels = mask[:, k].nonzero(as_tuple=True)
+                for output, values in zip(surface_outputs.values(), surface):
                     if output is not None:
-                        output.index_put_(at, values)
+                        output[:, k].index_put_(hit_pixels, values)
             progress.update(k + 1)
 
-    def arrange(tensor: torch.Tensor | None) -> torch.Tensor | None:
-        """(V, K, H*W, ...) -> (V, K, H, W, ...) on the requested device."""
-        if tensor is None:
-            return None
-        return tensor.reshape(num_views, num_keyframes, size, size, *tensor.shape[3:]).to(device)
-
-    if not full:
-        return GBuffer(image_size=size, depth=arrange(depth), mask=arrange(mask))
-    return GBuffer(
-        image_size=size,
-        depth=arrange(depth),
-        mask=arrange(mask),
-        normals=arrange(normals),
-        cosine=arrange(cosine),
-        face_ids=arrange(face_ids),
-        barycentrics=arrange(barycentrics),
-        uv=arrange(uv),
-    )
+    buffers = dict(depth=depth, mask=mask, **surface_outputs)
+    return GBuffer(image_size=size, **{name: None if tensor is None else tensor.to(device)
+                                       for name, tensor in buffers.items()})
 
 
 def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1) -> torch.Tensor:
