@@ -111,21 +111,28 @@ def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
                            for (x0, y0), (x1, y1) in zip(first.tolist(), last.tolist())))
 
 
+def _interpolate(per_vertex: torch.Tensor, corners: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """(N, C) vertex values at (P, 3) triangle corners with (P, 3) barycentric weights -> (P, C)."""
+    at_corners = per_vertex.index_select(0, corners.reshape(-1)).view(*corners.shape, -1)
+    return torch.bmm(weights[:, None, :], at_corners)[:, 0]
+
+
 def _surface_at_hits(hit: dict, hit_rays: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
                      towards_camera: torch.Tensor, uvs: torch.Tensor | None):
-    """Face ids, barycentrics, camera-facing interpolated normals, cosines and (when `uvs`) UVs at the hits."""
-    hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64))[hit_rays]
-    hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy())[hit_rays]
+    """Face ids, barycentrics, camera-facing interpolated normals, cosines and (when `uvs`) UVs at the hits.
+    Gathers use index_select and bmm: on the CPU several times faster than fancy indexing and sums."""
+    hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64)).index_select(0, hit_rays)
+    hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy()).index_select(0, hit_rays)
     weights = torch.stack([1 - hit_uv[:, 0] - hit_uv[:, 1], hit_uv[:, 0], hit_uv[:, 1]], dim=-1)
-    corners = faces[hit_faces]  # (P, 3)
-    smooth = (vertex_normals(vertices, faces)[corners] * weights[..., None]).sum(1)
+    corners = faces.index_select(0, hit_faces)  # (P, 3)
+    smooth = _interpolate(vertex_normals(vertices, faces), corners, weights)
     length = smooth.norm(dim=-1, keepdim=True)
     # Where the interpolated normal vanishes (opposite normals meeting), use the face's own.
-    geometric = torch.from_numpy(hit["primitive_normals"].numpy())[hit_rays]
+    geometric = torch.from_numpy(hit["primitive_normals"].numpy()).index_select(0, hit_rays)
     normal = torch.where(length > 1e-6, smooth / length.clamp_min(1e-30), geometric)
     facing = (normal * towards_camera).sum(-1)
     normal = torch.where(facing[:, None] < 0, -normal, normal)
-    uv = (uvs[corners] * weights[..., None]).sum(1) if uvs is not None else None
+    uv = _interpolate(uvs, corners, weights) if uvs is not None else None
     return hit_faces, weights, normal, facing.abs().clamp(0, 1), uv
 
 
@@ -193,7 +200,7 @@ def render_gbuffers(
                     box_hits, depth_offset[view, rows, cols] + t_hit[span].view_as(box_hits) * depth_rate[view, rows, cols], 0.0)
             if full:
                 hit_rays = hits.nonzero()[:, 0]
-                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -cast[hit_rays, 3:], uvs)
+                surface = _surface_at_hits(hit, hit_rays, frame_vertices, faces, -cast[:, 3:].index_select(0, hit_rays), uvs)
                 # The cast holds the views in order and each box row-major, so the hits come in
                 # the order of the keyframe's mask pixels.
                 hit_pixels = mask[:, k].nonzero(as_tuple=True)
