@@ -5,8 +5,8 @@ at 768 for reference: about 5 GB of buffers, not something the pipeline makes).
 
 Meshes: the Fox (Walk, looped to 72 frames) from the shared assets, a ~20k-face animated blob
 (displaced icosphere) and a ~100k-face animated torus, both generated here. The unwrap runs
-with an empty cache (a fresh temp folder). Wall seconds and this process's CPU seconds (the
-unwrap's CPU time is in its worker process, so only wall time is shown for it).
+with an empty cache (a fresh temp folder). Each G-buffer configuration runs --repeats times
+(default 3) and shows the fastest and slowest wall seconds: this machine is shared and noisy.
 
     python benchmarks/geometry_benchmark.py
     python benchmarks/geometry_benchmark.py --meshes blob20k --full-768
@@ -70,15 +70,21 @@ def load_fox() -> tuple[MeshSequence, float]:
 
 
 def timed(function):
-    wall, cpu = time.perf_counter(), time.process_time()
+    started = time.perf_counter()
     result = function()
-    return result, time.perf_counter() - wall, time.process_time() - cpu
+    return result, time.perf_counter() - started
+
+
+def wall_range(function, repeats: int) -> tuple[float, float]:
+    seconds = [timed(function)[1] for _ in range(repeats)]
+    return min(seconds), max(seconds)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", default="fox,blob20k,torus100k", help="comma-separated: fox, blob20k, torus100k")
     parser.add_argument("--full-768", action="store_true", help="also time full (uv, normals, ...) buffers at 768")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each G-buffer configuration")
     args = parser.parse_args()
     import open3d  # noqa: F401  (imported once here, so its import time is not in the first timing)
 
@@ -89,25 +95,29 @@ def main() -> None:
         else:
             mesh, load_seconds = {"blob20k": blob_20k, "torus100k": torus_100k}[choice](), None
         with tempfile.TemporaryDirectory(prefix="tex4d_geometry_bench_") as empty_cache, use_host(LibraryHost(Path(empty_cache))):
-            unwrap, unwrap_wall, _ = timed(lambda: unwrap_uvs(mesh))
+            unwrap, unwrap_wall = timed(lambda: unwrap_uvs(mesh))
         mesh = unwrap.mesh
         keyframes = keyframe_indices(mesh.num_frames, INTERVAL)
         rig = PAPER_RIG.framed(mesh.vertices)
-        _, full96_wall, full96_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 96, full=True))
-        _, lean768_wall, lean768_cpu = timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=False))
-        full768 = timed(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=True))[1:] if args.full_768 else (None, None)
+        full96 = wall_range(lambda: render_gbuffers(mesh, rig, keyframes, 96, full=True), args.repeats)
+        lean768 = wall_range(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=False), args.repeats)
+        full768 = wall_range(lambda: render_gbuffers(mesh, rig, keyframes, 768, full=True), args.repeats) if args.full_768 else None
         rows.append((mesh.name, mesh.num_faces, load_seconds, unwrap_wall, unwrap.chart_count, unwrap.method,
-                     full96_wall, full96_cpu, lean768_wall, lean768_cpu, *full768))
+                     full96, lean768, full768))
 
-    def cell(value, digits=2):
-        return "-" if value is None else f"{value:.{digits}f}"
+    def cell(value):
+        return "-" if value is None else f"{value:.2f}"
 
-    print(f"G-buffers: {rig.num_views} views x {len(keyframes)} keyframes; torch threads {torch.get_num_threads()}")
-    print("| mesh | faces | load s | unwrap s (charts, method) | full 96 s wall / cpu | depth+mask 768 s wall / cpu | full 768 s wall / cpu |")
+    def span(seconds):
+        return "-" if seconds is None else f"{seconds[0]:.2f}-{seconds[1]:.2f}"
+
+    print(f"G-buffers: {rig.num_views} views x {len(keyframes)} keyframes; torch threads {torch.get_num_threads()}; "
+          f"wall seconds, fastest-slowest of {args.repeats} runs")
+    print("| mesh | faces | load s | unwrap s (charts, method) | full 96 s | depth+mask 768 s | full 768 s |")
     print("|---|---:|---:|---|---:|---:|---:|")
-    for (name, faces, load, unwrap_s, charts, method, f96w, f96c, l768w, l768c, f768w, f768c) in rows:
-        print(f"| {name} | {faces} | {cell(load)} | {cell(unwrap_s)} ({charts}, {method}) | {cell(f96w)} / {cell(f96c)} "
-              f"| {cell(l768w)} / {cell(l768c)} | {cell(f768w)} / {cell(f768c)} |")
+    for (name, faces, load, unwrap_s, charts, method, full96, lean768, full768) in rows:
+        print(f"| {name} | {faces} | {cell(load)} | {cell(unwrap_s)} ({charts}, {method}) | {span(full96)} "
+              f"| {span(lean768)} | {span(full768)} |")
 
 
 if __name__ == "__main__":
