@@ -126,11 +126,11 @@ class TextureSequenceToImages(Tex4DNode):
                 "Lower count (take the frames in several ranges), raise max_megabytes if the memory is there, or save with the Tex4D export nodes.",
             )
         frames = torch.empty(stop - start, size, size, 3, dtype=torch.float32)
-        progress = host_hooks.progress(stop - start, "Texture frames")
-        for i, texture in enumerate(sequence.frames(start, stop)):
-            host_hooks.check_interrupted()
-            frames[i] = texture
-            progress.update(i + 1)
+        with host_hooks.progress(stop - start, "Texture frames") as progress:
+            for i, texture in enumerate(sequence.frames(start, stop)):
+                host_hooks.check_interrupted()
+                frames[i] = texture
+                progress.update(i + 1)
         return (frames,)
 
 

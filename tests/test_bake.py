@@ -215,9 +215,9 @@ def test_progress_per_keyframe_with_texture_previews():
     host = _RecordingHost()
     with use_host(host):
         bake_keyframe_textures(views, images, 16)
-    mine = [u for u in host.updates if u[0] == "Baking UV textures"]
-    assert [u[1] for u in mine] == [1, 2, 3, 4] and all(u[2] == 4 for u in mine)
-    assert mine[-1][3] == (16, 16, 3)
+    assert {u[0] for u in host.updates} == {"Baking UV textures"}  # the texel maps' own bars are nested, silent
+    assert [u[1] for u in host.updates] == [1, 2, 3, 4] and all(u[2] == 4 for u in host.updates)
+    assert host.updates[-1][3] == (16, 16, 3)
 
 
 def test_interruption_stops_the_bake():

@@ -50,34 +50,34 @@ def bake_keyframe_textures(
     num_keyframes, size = views.num_keyframes, int(texture_size)
     texels = layout.texel_index
 
-    progress = host_hooks.progress(2 * num_keyframes, "Baking UV textures")
     textures = torch.zeros(num_keyframes, size * size, 3, dtype=torch.float32)
     coverage = torch.full((num_keyframes, size * size), COVERAGE_FILLED, dtype=torch.float32)
     seen = torch.zeros(num_keyframes, layout.num_texels, dtype=torch.bool)
-    for k in range(num_keyframes):
-        host_hooks.check_interrupted()
-        texel_map = build_view_texel_map(views, views.rgb, layout, keyframes=[k])
-        view_images = images[k::num_keyframes].cpu().permute(0, 3, 1, 2)[:, None].float()  # (V, 1, 3, H, W)
-        values, weight = texel_map.aggregate(view_images, alpha)
-        del texel_map
-        seen[k] = weight[0] > 0
-        textures[k, texels[seen[k]]] = values[0, seen[k]].clamp(0.0, 1.0)
-        coverage[k, texels[seen[k]]] = COVERAGE_SEEN
-        progress.update(k + 1)
+    with host_hooks.progress(2 * num_keyframes, "Baking UV textures") as progress:
+        for k in range(num_keyframes):
+            host_hooks.check_interrupted()
+            texel_map = build_view_texel_map(views, views.rgb, layout, keyframes=[k])
+            view_images = images[k::num_keyframes].cpu().permute(0, 3, 1, 2)[:, None].float()  # (V, 1, 3, H, W)
+            values, weight = texel_map.aggregate(view_images, alpha)
+            del texel_map
+            seen[k] = weight[0] > 0
+            textures[k, texels[seen[k]]] = values[0, seen[k]].clamp(0.0, 1.0)
+            coverage[k, texels[seen[k]]] = COVERAGE_SEEN
+            progress.update(k + 1)
 
-    source = nearest_seen_keyframe(seen, views.keyframes)
-    known = torch.zeros(size * size, dtype=torch.bool)
-    known[texels] = seen.any(dim=0)
-    chart = layout.lookup >= 0
-    plan = plan_texture_fill(known.reshape(size, size), chart.reshape(size, size))
-    for k in range(num_keyframes):
-        host_hooks.check_interrupted()
-        borrow = (~seen[k]) & (source[k] >= 0)
-        borrowed_texels = texels[borrow]
-        textures[k, borrowed_texels] = textures[source[k][borrow].long(), borrowed_texels]
-        coverage[k, borrowed_texels] = COVERAGE_BORROWED
-        textures[k] = fill_texture(textures[k].reshape(size, size, 3), plan).reshape(size * size, 3)
-        progress.update(num_keyframes + k + 1, textures[k].reshape(size, size, 3))
+        source = nearest_seen_keyframe(seen, views.keyframes)
+        known = torch.zeros(size * size, dtype=torch.bool)
+        known[texels] = seen.any(dim=0)
+        chart = layout.lookup >= 0
+        plan = plan_texture_fill(known.reshape(size, size), chart.reshape(size, size))
+        for k in range(num_keyframes):
+            host_hooks.check_interrupted()
+            borrow = (~seen[k]) & (source[k] >= 0)
+            borrowed_texels = texels[borrow]
+            textures[k, borrowed_texels] = textures[source[k][borrow].long(), borrowed_texels]
+            coverage[k, borrowed_texels] = COVERAGE_BORROWED
+            textures[k] = fill_texture(textures[k].reshape(size, size, 3), plan).reshape(size * size, 3)
+            progress.update(num_keyframes + k + 1, textures[k].reshape(size, size, 3))
     return textures.reshape(num_keyframes, size, size, 3), coverage.reshape(num_keyframes, size, size)
 
 

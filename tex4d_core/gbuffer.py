@@ -182,8 +182,7 @@ def render_gbuffers(
     used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
     used_vertices[faces.reshape(-1)] = True
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
-    progress = host_hooks.progress(num_keyframes, "G-buffers")
-    with _one_torch_thread():
+    with host_hooks.progress(num_keyframes, "G-buffers") as progress, _one_torch_thread():
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()

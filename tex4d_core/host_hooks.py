@@ -137,8 +137,21 @@ def use_host(host: Host) -> Iterator[Host]:
         _installed.remove(host)
 
 
-def progress(total: int, label: str) -> ProgressSink:
-    return active_host().progress(total, label)
+_open_progress_bars = 0
+
+
+@contextlib.contextmanager
+def progress(total: int, label: str) -> Iterator[ProgressSink]:
+    """A progress bar of `total` steps for the work in the block. Inside another bar's block it is
+    silent: a node's bar shows its outermost loop (a preview's frames, not the G-buffers of each
+    chunk; a bake's keyframes, not each keyframe's texel map) instead of jumping between them."""
+    global _open_progress_bars
+    sink = active_host().progress(total, label) if _open_progress_bars == 0 else _SilentProgress()
+    _open_progress_bars += 1
+    try:
+        yield sink
+    finally:
+        _open_progress_bars -= 1
 
 
 def check_interrupted() -> None:

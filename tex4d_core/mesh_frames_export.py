@@ -43,16 +43,16 @@ def save_textured_mesh_frames(
     names = [f"{frame_stem(f)}.{file_format}" for f in range(mesh.num_frames)]
 
     def fill(folder: Path) -> None:
-        progress = host_hooks.progress(mesh.num_frames, "Saving textured mesh frames")
-        for frame, texture in enumerate(textures.frames()):
-            host_hooks.check_interrupted()
-            stem = frame_stem(frame)
-            if file_format == "glb":
-                image = GlbTexture(*encode_image(texture, "png"))
-                (folder / names[frame]).write_bytes(textured_mesh_glb(positions[frame], faces, uvs, image, f"{mesh.name}_{stem}", metadata))
-            else:
-                save_png(folder / f"{stem}.png", texture, metadata)
-                write_textured_obj(folder, stem, positions[frame], faces, uvs, f"{stem}.png")
-            progress.update(frame + 1)
+        with host_hooks.progress(mesh.num_frames, "Saving textured mesh frames") as progress:
+            for frame, texture in enumerate(textures.frames()):
+                host_hooks.check_interrupted()
+                stem = frame_stem(frame)
+                if file_format == "glb":
+                    image = GlbTexture(*encode_image(texture, "png"))
+                    (folder / names[frame]).write_bytes(textured_mesh_glb(positions[frame], faces, uvs, image, f"{mesh.name}_{stem}", metadata))
+                else:
+                    save_png(folder / f"{stem}.png", texture, metadata)
+                    write_textured_obj(folder, stem, positions[frame], faces, uvs, f"{stem}.png")
+                progress.update(frame + 1)
 
     return write_new_folder(Path(directory), prefix, fill), names

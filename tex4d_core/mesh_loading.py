@@ -206,11 +206,11 @@ def _load_frame_files(files: list[Path], name: str, source: str, keep_uvs: bool,
     indices = (numbers % len(files)).tolist()
     loaded: dict[int, StaticMesh] = {}
     needed = sorted(set(indices))
-    progress = host_hooks.progress(len(needed), "loading mesh frames")
-    for done, index in enumerate(needed, start=1):
-        host_hooks.check_interrupted()
-        loaded[index] = read_static_mesh(files[index], keep_uvs, input_name)
-        progress.update(done)
+    with host_hooks.progress(len(needed), "loading mesh frames") as progress:
+        for done, index in enumerate(needed, start=1):
+            host_hooks.check_interrupted()
+            loaded[index] = read_static_mesh(files[index], keep_uvs, input_name)
+            progress.update(done)
     first_index = indices[0]
     reference = loaded[first_index]
     for index, mesh in loaded.items():

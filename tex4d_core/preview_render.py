@@ -82,17 +82,17 @@ def render_preview(
     per_frame = estimate_gbuffer_bytes(rig.num_views, 1, image_size, full=True, with_uv=True)
     chunk = max(1, GBUFFER_CHUNK_BYTES // per_frame)
     frames = torch.empty(mesh.num_frames, image_size, rig.num_views * image_size, 3)
-    progress = host_hooks.progress(mesh.num_frames, "Rendering preview")
-    for start in range(0, mesh.num_frames, chunk):
-        host_hooks.check_interrupted()
-        chunk_frames = list(range(start, min(start + chunk, mesh.num_frames)))
-        gbuffer = render_gbuffers(mesh, rig, chunk_frames, image_size, full=True)
-        for k, frame in enumerate(chunk_frames):
+    with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress:
+        for start in range(0, mesh.num_frames, chunk):
             host_hooks.check_interrupted()
-            views = shade_frame(
-                gbuffer.mask[:, k], gbuffer.normals[:, k], gbuffer.uv[:, k], textures.frame(frame), lights,
-                background_colour, light_strength,
-            )
-            frames[frame] = views.permute(1, 0, 2, 3).reshape(image_size, -1, 3)
-            progress.update(frame + 1, frames[frame])
+            chunk_frames = list(range(start, min(start + chunk, mesh.num_frames)))
+            gbuffer = render_gbuffers(mesh, rig, chunk_frames, image_size, full=True)
+            for k, frame in enumerate(chunk_frames):
+                host_hooks.check_interrupted()
+                views = shade_frame(
+                    gbuffer.mask[:, k], gbuffer.normals[:, k], gbuffer.uv[:, k], textures.frame(frame), lights,
+                    background_colour, light_strength,
+                )
+                frames[frame] = views.permute(1, 0, 2, 3).reshape(image_size, -1, 3)
+                progress.update(frame + 1, frames[frame])
     return frames

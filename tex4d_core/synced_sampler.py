@@ -115,18 +115,18 @@ def sample_synced(views: Views, denoiser: Denoiser, options: SamplerOptions, pro
     probe_history = torch.empty(steps, probes[0].numel())
     shares = reference_shares(sync.covered, options.blend_weight)
 
-    progress = host_hooks.progress(steps, "Tex4D synced sampling")
-    for i in range(steps):
-        host_hooks.check_interrupted()
-        levels = (*schedule.coefficients(i), *schedule.coefficients(i + 1))
-        probe_history[i] = latents[probes]
-        x0 = _predict_views(denoiser, latents, i, conditioning, options.cfg, schedule)
-        if i < synced_steps:
-            texture = _step_texture(options, sync, shares, texture, latents, x0, alphas[i], levels)
-            latents = sync.render(texture, background.step(x0, i, levels))
-        else:
-            latents = uv_step(latents, x0, *levels)
-        progress.update(i + 1, _preview(denoiser, x0))
+    with host_hooks.progress(steps, "Tex4D synced sampling") as progress:
+        for i in range(steps):
+            host_hooks.check_interrupted()
+            levels = (*schedule.coefficients(i), *schedule.coefficients(i + 1))
+            probe_history[i] = latents[probes]
+            x0 = _predict_views(denoiser, latents, i, conditioning, options.cfg, schedule)
+            if i < synced_steps:
+                texture = _step_texture(options, sync, shares, texture, latents, x0, alphas[i], levels)
+                latents = sync.render(texture, background.step(x0, i, levels))
+            else:
+                latents = uv_step(latents, x0, *levels)
+            progress.update(i + 1, _preview(denoiser, x0))
 
     final_rows = texture if synced_steps == steps else sync.aggregate(latents, alphas[-1])
     statistics = SyncStatistics(

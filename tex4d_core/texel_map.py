@@ -281,26 +281,26 @@ def build_view_texel_map(
     num_texels = layout.num_texels
     not_seen_yet = torch.ones(num_texels, dtype=torch.bool)
     parts, entries = [], []
-    progress = host_hooks.progress(len(frames), "texel visibility")
-    for k, frame in enumerate(frames):
-        host_hooks.check_interrupted()
-        vertices = views.mesh.vertices[frame].detach().cpu().float()
-        if rendered_entries_only:
-            rendered = torch.zeros(num_texels, dtype=torch.bool)
-            rendered[pixel_texel[:, k][pixel_texel[:, k] >= 0]] = True
-            candidates = (rendered | not_seen_yet).nonzero()[:, 0]
-        else:
-            candidates = torch.arange(num_texels)
-        pairs = _visible_pairs(views.rig, vertices, layout, candidates, mask[:, k], depth[:, k], k)
-        seen = torch.zeros(num_texels, dtype=torch.bool)
-        seen[pairs[1]] = True
-        if rendered_entries_only:
-            wanted = rendered | (seen & not_seen_yet)
-            pairs = tuple(column[wanted[pairs[1]]] for column in pairs)
-            entries.append(k * num_texels + wanted.nonzero()[:, 0])
-        not_seen_yet &= ~seen
-        parts.append(pairs)
-        progress.update(k + 1)
+    with host_hooks.progress(len(frames), "texel visibility") as progress:
+        for k, frame in enumerate(frames):
+            host_hooks.check_interrupted()
+            vertices = views.mesh.vertices[frame].detach().cpu().float()
+            if rendered_entries_only:
+                rendered = torch.zeros(num_texels, dtype=torch.bool)
+                rendered[pixel_texel[:, k][pixel_texel[:, k] >= 0]] = True
+                candidates = (rendered | not_seen_yet).nonzero()[:, 0]
+            else:
+                candidates = torch.arange(num_texels)
+            pairs = _visible_pairs(views.rig, vertices, layout, candidates, mask[:, k], depth[:, k], k)
+            seen = torch.zeros(num_texels, dtype=torch.bool)
+            seen[pairs[1]] = True
+            if rendered_entries_only:
+                wanted = rendered | (seen & not_seen_yet)
+                pairs = tuple(column[wanted[pairs[1]]] for column in pairs)
+                entries.append(k * num_texels + wanted.nonzero()[:, 0])
+            not_seen_yet &= ~seen
+            parts.append(pairs)
+            progress.update(k + 1)
     keyframe, texel, view, taps, tap_weights, cosine = (_concatenated(column) for column in zip(*parts))
     return ViewTexelMap(
         image_size=gbuffer.image_size,

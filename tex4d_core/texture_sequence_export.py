@@ -95,24 +95,24 @@ def save_texture_sequence(
     mesh_file = "mesh.obj" if mesh_format == "obj" else "mesh.glb"
 
     def fill(folder: Path) -> None:
-        progress = host_hooks.progress(textures.num_frames + 1, "Saving texture sequence")
-        for frame, texture in enumerate(textures.frames()):
-            host_hooks.check_interrupted()
-            save_png(folder / texture_file_name(frame), texture, metadata)
-            progress.update(frame + 1)
-        rest = export_rest_pose(mesh, undo_normalisation)
-        if mesh_format == "obj":
-            write_textured_obj(folder, "mesh", rest, faces, uvs, first_texture)
-        else:
-            glb = textured_mesh_glb(rest, faces, uvs, GlbTexture(uri=first_texture), mesh.name, metadata)
-            (folder / mesh_file).write_bytes(glb)
-        animation = animated_mesh_glb(
-            rest, export_frames(mesh, undo_normalisation), faces, uvs, mesh.frame_times, frame_duration(mesh),
-            [GlbTexture(uri=first_texture)], [0] * mesh.num_frames, mesh.name, metadata,
-            max_morph_targets=max_morph_targets,
-        )
-        (folder / ANIMATION_FILE).write_bytes(animation)
-        (folder / "README.txt").write_text(blender_readme(mesh, mesh_file))
-        progress.update(textures.num_frames + 1)
+        with host_hooks.progress(textures.num_frames + 1, "Saving texture sequence") as progress:
+            for frame, texture in enumerate(textures.frames()):
+                host_hooks.check_interrupted()
+                save_png(folder / texture_file_name(frame), texture, metadata)
+                progress.update(frame + 1)
+            rest = export_rest_pose(mesh, undo_normalisation)
+            if mesh_format == "obj":
+                write_textured_obj(folder, "mesh", rest, faces, uvs, first_texture)
+            else:
+                glb = textured_mesh_glb(rest, faces, uvs, GlbTexture(uri=first_texture), mesh.name, metadata)
+                (folder / mesh_file).write_bytes(glb)
+            animation = animated_mesh_glb(
+                rest, export_frames(mesh, undo_normalisation), faces, uvs, mesh.frame_times, frame_duration(mesh),
+                [GlbTexture(uri=first_texture)], [0] * mesh.num_frames, mesh.name, metadata,
+                max_morph_targets=max_morph_targets,
+            )
+            (folder / ANIMATION_FILE).write_bytes(animation)
+            (folder / "README.txt").write_text(blender_readme(mesh, mesh_file))
+            progress.update(textures.num_frames + 1)
 
     return write_new_folder(Path(directory), prefix, fill)

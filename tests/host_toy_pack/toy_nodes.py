@@ -175,10 +175,8 @@ class ToySlowWriter:
 
     def write(self, steps, step_seconds, filename_prefix):
         record("ToySlowWriter", steps=steps)
-        bar = host_hooks.progress(steps, "writing")
-
         def fill(temp):
-            with open(temp, "w") as stream:
+            with host_hooks.progress(steps, "writing") as bar, open(temp, "w") as stream:
                 for step in range(steps):
                     host_hooks.check_interrupted()
                     stream.write(f"line {step}\n")
