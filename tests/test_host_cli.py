@@ -1,6 +1,7 @@
 """The command line: run / validate / nodes, --set, the summary and the exit codes (0, 1, 2, 130)."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -9,7 +10,8 @@ import pytest
 
 from host_toy import TOY_PACK_DIR, UIWorkflow, toy  # noqa: F401  (fixtures)
 from tex4d_host import PROCESS_CACHE
-from tex4d_host.cli import main
+from tex4d_host.cli import _summary, main
+from tex4d_host.runner import RunResult
 
 REPO_ROOT = TOY_PACK_DIR.parents[1]
 
@@ -49,6 +51,22 @@ def test_run_sets_inputs_and_summarises_files(workflow_file, tmp_path):
     assert written.read_text() == "product=10.0"
     assert "[1/4] ToyNumber #1 ..." in done.stderr and "[4/4] ToySaveText #4 done in" in done.stderr
     assert done.stdout.splitlines()[1:] == ["Wrote 1 file(s):", f"  {written}  (node #4 ToySaveText)"]
+
+
+def test_summary_folds_a_folder_of_many_new_files_into_one_line(tmp_path):
+    sequence = tmp_path / "Tex4D" / "seq_00001_"
+    frames = [sequence / f"texture_{i:04d}.png" for i in range(1, 11)]
+    video = tmp_path / "Tex4D" / "preview_00001_.mp4"
+    result = RunResult(
+        prompt={"9": {"class_type": "SaveSequence"}, "12": {"class_type": "SaveVideo"}}, outputs={}, ui={},
+        executed=("9", "12"), cached=(), files_written=(*frames, sequence / "animation.glb", video),
+        ui_files=(("9", sequence / "animation.glb"), ("12", video)),
+    )
+    assert _summary(result, 1.0).splitlines()[1:] == [
+        "Wrote 12 file(s):",
+        f"  {sequence}{os.sep}  (11 files)  (node #9 SaveSequence)",
+        f"  {video}  (node #12 SaveVideo)",
+    ]
 
 
 def test_validation_errors_exit_1_and_list_every_problem(workflow_file, tmp_path):

@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 a validation or node error, 2 a usage error, 130 interr
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -16,6 +17,8 @@ from .overrides import parse_assignment
 from .pack_loader import load_pack
 from .progress_display import ConsoleProgress
 from .runner import RunResult, prepare_workflow, run_workflow
+
+FILES_LISTED_PER_FOLDER = 8
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,15 +64,25 @@ def _command_run(args) -> int:
 
 
 def _summary(result: RunResult, seconds: float) -> str:
+    """What ran and what it wrote; a folder with many new files (a texture sequence) is one line."""
     lines = [f"Ran {len(result.executed)} node(s), reused {len(result.cached)} cached, in {seconds:.1f} s."]
     by_path = {path: node_id for node_id, path in result.ui_files}
-    if result.files_written:
-        lines.append(f"Wrote {len(result.files_written)} file(s):")
-        for path in result.files_written:
-            node = by_path.get(path)
-            lines.append(f"  {path}" + (f"  (node #{node} {result.prompt[node]['class_type']})" if node else ""))
-    else:
-        lines.append("Wrote no files.")
+
+    def made_by(paths) -> str:
+        nodes = sorted({by_path[path] for path in paths if path in by_path})
+        return "".join(f"  (node #{node} {result.prompt[node]['class_type']})" for node in nodes)
+
+    if not result.files_written:
+        return "\n".join(lines + ["Wrote no files."])
+    lines.append(f"Wrote {len(result.files_written)} file(s):")
+    by_folder: dict[Path, list[Path]] = {}
+    for path in result.files_written:
+        by_folder.setdefault(path.parent, []).append(path)
+    for folder, paths in by_folder.items():
+        if len(paths) > FILES_LISTED_PER_FOLDER:
+            lines.append(f"  {folder}{os.sep}  ({len(paths)} files){made_by(paths)}")
+        else:
+            lines.extend(f"  {path}{made_by([path])}" for path in paths)
     return "\n".join(lines)
 
 
