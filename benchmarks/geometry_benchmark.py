@@ -4,7 +4,8 @@ RGB size 768 (depth and mask, as RenderDepthViews makes them; with --full-768 al
 at 768 for reference: about 5 GB of buffers, not something the pipeline makes).
 
 Meshes: the Fox (Walk, looped to 72 frames) from the shared assets, a ~20k-face animated blob
-(displaced icosphere) and a ~100k-face animated torus, both generated here. The unwrap runs
+(displaced icosphere) and a ~100k-face animated torus, both generated here and loaded back from a
+.npz of vertex arrays (the motion-diffusion export format), so every mesh has a load time. The unwrap runs
 with an empty cache (a fresh temp folder). Each G-buffer configuration runs --repeats times
 (default 3) and shows the fastest and slowest wall seconds: this machine is shared and noisy.
 
@@ -19,8 +20,10 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import torch
 import trimesh
 
@@ -30,6 +33,7 @@ from tex4d_core.camera_rig_spec import PAPER_RIG  # noqa: E402
 from tex4d_core.gbuffer import render_gbuffers  # noqa: E402
 from tex4d_core.host_hooks import LibraryHost, use_host  # noqa: E402
 from tex4d_core.keyframes import keyframe_indices  # noqa: E402
+from tex4d_core.mesh_loading import load_mesh_sequence  # noqa: E402
 from tex4d_core.mesh_sequence import MeshSequence  # noqa: E402
 from tex4d_core.uv_unwrap import unwrap_uvs  # noqa: E402
 
@@ -62,11 +66,19 @@ def torus_100k() -> MeshSequence:
 
 
 def load_fox() -> tuple[MeshSequence, float]:
-    from tex4d_core.mesh_loading import load_mesh_sequence
-
     started = time.perf_counter()
     mesh = load_mesh_sequence(FOX, animation="Walk", frame_count=FRAMES, loop=True, keep_uvs=False)
     return mesh, time.perf_counter() - started
+
+
+def load_back_from_npz(mesh: MeshSequence) -> tuple[MeshSequence, float]:
+    with tempfile.TemporaryDirectory(prefix="tex4d_geometry_bench_") as folder:
+        path = Path(folder) / "mesh.npz"
+        np.savez(path, vertices=mesh.vertices.numpy(), faces=mesh.faces.numpy())
+        started = time.perf_counter()
+        loaded = load_mesh_sequence(path)
+        seconds = time.perf_counter() - started
+    return replace(loaded, name=mesh.name), seconds
 
 
 def timed(function):
@@ -93,7 +105,7 @@ def main() -> None:
         if choice == "fox":
             mesh, load_seconds = load_fox()
         else:
-            mesh, load_seconds = {"blob20k": blob_20k, "torus100k": torus_100k}[choice](), None
+            mesh, load_seconds = load_back_from_npz({"blob20k": blob_20k, "torus100k": torus_100k}[choice]())
         with tempfile.TemporaryDirectory(prefix="tex4d_geometry_bench_") as empty_cache, use_host(LibraryHost(Path(empty_cache))):
             unwrap, unwrap_wall = timed(lambda: unwrap_uvs(mesh))
         mesh = unwrap.mesh
