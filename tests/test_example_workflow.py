@@ -70,3 +70,9 @@ def test_running_twice_never_overwrites(tmp_path):
     _run(tmp_path, **{"6.seed": 7})
     folders = sorted(p.name for p in (tmp_path / "output" / "Tex4D").glob("demo_textures_*_"))
     assert folders == ["demo_textures_00001_", "demo_textures_00002_"]
+
+
+def test_example_runs_on_a_static_mesh_with_its_default_interval(tmp_path):
+    result = _run(tmp_path, **{"1.frame_count": 1})
+    _check_outputs(result, tmp_path / "output", frames=1)
+    assert result.outputs["4"][0].keyframes.tolist() == [0]

@@ -25,7 +25,12 @@ def test_indices_are_int64():
     assert str(keyframe_indices(8, 2).dtype) == "torch.int64"
 
 
-@pytest.mark.parametrize("frames, interval", [(10, 0), (10, -2), (10, 11), (1, 2)])
+def test_a_static_mesh_has_one_keyframe_whatever_the_interval():
+    assert keyframe_indices(1, 3).tolist() == [0]
+    assert keyframe_indices(1, 3, include_last_frame=True).tolist() == [0]
+
+
+@pytest.mark.parametrize("frames, interval", [(10, 0), (10, -2), (10, 11), (2, 3), (1, 0)])
 def test_bad_intervals_name_the_input(frames, interval):
     with pytest.raises(Tex4DInputError) as error:
         keyframe_indices(frames, interval)
