@@ -89,6 +89,15 @@ def test_the_process_cache_is_the_default(toy, tmp_path):
     PROCESS_CACHE.clear()
 
 
+def test_other_folders_start_without_cached_results(toy, cache, tmp_path):
+    prompt = api(("1", "ToyNumber", {"value": 1.0}), ("2", "ToyText", {"value": ["1", 0], "label": "x"}),
+                 ("3", "ToySaveText", {"text": ["2", 0], "filename_prefix": "f"}))
+    first = run_workflow(prompt, pack=toy, output_dir=tmp_path / "a", cache=cache)
+    assert run_workflow(prompt, pack=toy, output_dir=tmp_path / "a", cache=cache).cached == ("1", "2", "3")
+    elsewhere = run_workflow(prompt, pack=toy, output_dir=tmp_path / "b", cache=cache)
+    assert elsewhere.executed == first.executed and (tmp_path / "b" / "f_00001_.txt").is_file()
+
+
 @pytest.mark.parametrize(
     "failure, message",
     [

@@ -4,12 +4,14 @@ A node's key is its class, its IS_CHANGED value, its constant inputs and, for ea
 link, the key of the upstream node and the slot: so a node is reused exactly when
 it and everything upstream is unchanged. As in ComfyUI's default cache, results the
 current prompt does not use are dropped when a new prompt starts, and each
-(node id, class) keeps one node object across runs.
+(node id, class) keeps one node object across runs. Other input/output/temp folders
+start an empty cache.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, Hashable, Mapping
 
 from .node_call import HiddenContext, NodeResult, call_arguments
@@ -77,6 +79,15 @@ class ExecutionCache:
     def __init__(self) -> None:
         self._results: dict[Hashable, NodeResult] = {}
         self._objects: dict[tuple[str, type], object] = {}
+        self._folders: tuple[Path, ...] = ()
+
+    def use_folders(self, folders: tuple[Path, ...]) -> None:
+        """Results stand for what nodes read from and wrote to the host's folders (a saver that is
+        reused writes nothing), so a run with other folders starts without them."""
+        folders = tuple(Path(folder).resolve() for folder in folders)
+        if folders != self._folders:
+            self._results.clear()
+            self._folders = folders
 
     def lookup(self, key: Hashable) -> NodeResult | None:
         return self._results.get(key)

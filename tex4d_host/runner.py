@@ -109,12 +109,14 @@ def run_workflow(
     if not prepared.validated.ok:
         raise WorkflowValidationError(prepared.validated.problems)
     host = host or HeadlessHost(output_dir, input_dir, temp_dir, console=console)
+    cache = cache if cache is not None else PROCESS_CACHE
+    cache.use_folders((host.output_dir, host.input_dir, host.temp_dir))
     before = snapshot(host.output_dir)
     with host.active(handle_ctrl_c=handle_ctrl_c):
         result = execute_prompt(
             prepared.validated,
             prepared.pack.node_class_mappings,
-            cache=cache if cache is not None else PROCESS_CACHE,
+            cache=cache,
             observer=host.console,
             before_node=host.before_node,
             extra_pnginfo=prepared.extra_pnginfo,
