@@ -66,8 +66,8 @@ Wiring it in Blender
      texture_0001.png (connected to Base Color), and in its image settings set
        Source:       Image Sequence
        Frames:       {frames}
-       Start Frame:  the scene frame where the animation starts (the first key of the
-                     imported animation in the Timeline; shape key frame_0001 is at 1.0 there)
+       Start Frame:  the first key of the imported animation in the Timeline (frame 0
+                     with Blender 5.0's importer; there shape key frame_0001 has value 1)
        Offset:       0
        Auto Refresh: on      (Cyclic: on if the animation loops)
   4. Play the timeline: at every frame the shape key frame_NNNN and texture_NNNN.png are
