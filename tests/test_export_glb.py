@@ -8,7 +8,7 @@ import trimesh
 
 from tests.export_test_data import quadrant_texture, two_key_textures, waving_grid
 from tests.glb_reading import Glb
-from tests.gltf_validation import assert_valid_gltf
+from tests.gltf_validation import assert_valid_gltf, three_playback
 from tex4d_core.animated_glb_export import nearest_keyframe_per_frame, save_animated_glb
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.glb_export import GlbTexture, morph_target_frames, textured_mesh_glb
@@ -89,11 +89,30 @@ def test_animated_glb_replays_every_frame_in_source_units_and_switches_keyframe_
         np.testing.assert_array_equal(weights.reshape(6, 5), np.concatenate([np.eye(5), np.eye(5)[-1:]]))
         assert interpolation == "LINEAR"
         switch_times, scales, switch_interpolation = channels["scale"]
-        np.testing.assert_allclose(switch_times, [0.0, 2 / mesh.fps, end], atol=1e-6)
+        np.testing.assert_allclose(switch_times, [0.0, 1.5 / mesh.fps, end], atol=1e-6)  # half a frame before frame 2
         expected_visible = [1.0, 0.0, 0.0] if k == 0 else [0.0, 1.0, 1.0]
         np.testing.assert_array_equal(scales[:, 0], expected_visible)
         assert switch_interpolation == "STEP"
         assert node["scale"] == [expected_visible[0]] * 3  # frame 1 shows without playing
+
+
+def test_three_js_plays_every_frame_with_its_nearest_keyframe_texture(tmp_path):
+    """What ComfyUI's Preview 3D shows: three.js r170 (the version its frontend bundles) playing the GLB."""
+    mesh = waving_grid(frames=7)
+    textures = TextureSequence(two_key_textures(7).keyframe_textures, torch.tensor([0, 4]), 7)
+    nearest = nearest_keyframe_per_frame(textures)
+    assert nearest == [0, 0, 1, 1, 1, 1, 1]
+    path = save_animated_glb(tmp_path, "anim", mesh, textures, image_format="png")
+    frame_times = [frame / mesh.fps for frame in range(7)]
+    # exactly at each frame's time, and a hair before and after it (players' clocks round)
+    times = [t + offset for t in frame_times for offset in (-1e-6, 0.0, 1e-6) if t + offset >= 0]
+    samples = three_playback(path, times)
+    for sample in samples:
+        frame = round(sample["seconds"] * mesh.fps)
+        assert [name.rsplit("_", 1)[-1] for name in sample["shown"]] == [f"{nearest[frame] + 1:02d}"], sample
+        assert sample["strongest_target"] == [frame], sample
+    halfway = three_playback(path, [1.4 / mesh.fps, 1.6 / mesh.fps])  # the switch is halfway between frames 1 and 2
+    assert [s["shown"][0].rsplit("_", 1)[-1] for s in halfway] == ["01", "02"]
 
 
 def test_morph_targets_are_sampled_evenly_when_limited(tmp_path):

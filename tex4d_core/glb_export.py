@@ -143,7 +143,11 @@ def animated_mesh_glb(
 
     materials = [_add_texture_material(builder, texture, f"{name}_texture_{k + 1:02d}") for k, texture in enumerate(textures)]
     segments = _texture_segments(frame_textures)
-    switch_times = builder.add_accessor(np.append(times[segments], end_time).astype(np.float32), bounds=True) if len(textures) > 1 else None
+    # Each switch sits halfway between the frame that first shows the new texture and the one before:
+    # a player between two frames shows the nearer frame's texture, and one that samples exactly at a
+    # frame's time (give or take rounding) never lands on a switch.
+    switch_at = [0.0] + [float(times[f - 1] + times[f]) / 2 for f in segments[1:]] + [end_time]
+    switch_times = builder.add_accessor(np.asarray(switch_at, dtype=np.float32), bounds=True) if len(textures) > 1 else None
 
     children, channels = [], []
     for k, material in enumerate(materials):
