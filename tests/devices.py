@@ -1,0 +1,32 @@
+"""The torch devices a device-path test runs on: the CPU always, CUDA where this machine has it.
+
+Tests that run a stage on the device the host picks take `device` from DEVICES, run the stage under
+`use_host(LibraryHost on that device)` and compare with the CPU path; without CUDA its case is
+skipped with that reason (CI has no GPU)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tex4d_core.host_hooks import LibraryHost
+
+DEVICES = [
+    pytest.param("cpu", id="cpu"),
+    pytest.param(
+        "cuda",
+        id="cuda",
+        marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine"),
+    ),
+]
+
+
+class DeviceHost(LibraryHost):
+    """Library defaults, with the torch device set as ComfyUI or the headless host would set it."""
+
+    def __init__(self, device: str):
+        super().__init__()
+        self.device = torch.device(device)
+
+    def torch_device(self) -> torch.device:
+        return self.device
