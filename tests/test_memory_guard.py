@@ -1,5 +1,5 @@
-"""The memory guard: the limit (TEX4D_MAX_MEMORY_GB, the machine's memory, a node's own limit: the lowest
-applies), and the stages whose estimate is checked before they allocate, each refused naming the input
+"""The memory guard: the limit (the memory available now, TEX4D_MAX_MEMORY_GB, a node's own limit: the
+lowest applies), and the stages whose estimate is checked before they allocate, each refused naming the input
 to lower. The catalogue (tests/nodes/test_bad_input_catalogue.py) runs the loader, views, bake and
 preview guards through the example workflow; here are the ones whose inputs the loader's own limit
 already bounds there."""
@@ -12,7 +12,8 @@ from tex4d_core.backends import AnalyticPriorDenoiser
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.export.animated_glb_export import animated_glb_bytes
 from tex4d_core.export.texture_sequence_export import save_texture_sequence
-from tex4d_core.memory_guard import MAX_MEMORY_VARIABLE, check_memory, memory_limit
+from tex4d_core import memory_guard
+from tex4d_core.memory_guard import AVAILABLE_MEMORY, MAX_MEMORY_VARIABLE, check_memory, memory_limit
 from tex4d_core.mesh import load_mesh_sequence
 from tex4d_core.sync import SamplerOptions, sample_synced
 from tex4d_core.views import PAPER_PRESET, render_views, rig_spec
@@ -21,19 +22,53 @@ from tex4d_host.pack_loader import load_pack
 GB = 2**30
 
 
-def test_the_limit_is_the_variable_else_the_machines_memory(monkeypatch):
+@pytest.fixture
+def fake_system(monkeypatch, tmp_path):
+    """Point the guard at a /proc/meminfo and a cgroup of our own: write(available_gb, cgroup_max, cgroup_current)."""
+
+    def write(available_gb, cgroup_max=None, cgroup_current=0):
+        (tmp_path / "meminfo").write_text(f"MemTotal: 99999999 kB\nMemAvailable: {int(available_gb * 2**20)} kB\n")
+        (tmp_path / "cgroup").write_text("4:memory:/x\n0::/job\n")
+        (tmp_path / "root" / "job").mkdir(parents=True, exist_ok=True)
+        (tmp_path / "root" / "job" / "memory.max").write_text("max\n" if cgroup_max is None else f"{cgroup_max}\n")
+        (tmp_path / "root" / "job" / "memory.current").write_text(f"{cgroup_current}\n")
+
+    monkeypatch.setattr(memory_guard, "MEMINFO", str(tmp_path / "meminfo"))
+    monkeypatch.setattr(memory_guard, "CGROUP_SELF", str(tmp_path / "cgroup"))
+    monkeypatch.setattr(memory_guard, "CGROUP_ROOT", str(tmp_path / "root"))
     monkeypatch.delenv(MAX_MEMORY_VARIABLE, raising=False)
-    limit, source = memory_limit()
-    assert source == "the machine's memory" and limit is not None and limit > GB
+    return write
+
+
+def test_the_limit_is_the_memory_available_now_lowered_by_the_variable(fake_system, monkeypatch):
+    fake_system(available_gb=6)
+    assert memory_limit() == (6 * GB, AVAILABLE_MEMORY)
+    fake_system(available_gb=6, cgroup_max=5 * GB, cgroup_current=2 * GB)  # a container's limit leaves 3 GB
+    assert memory_limit() == (3 * GB, AVAILABLE_MEMORY)
     monkeypatch.setenv(MAX_MEMORY_VARIABLE, "1.5")
     assert memory_limit() == (int(1.5 * GB), MAX_MEMORY_VARIABLE)
+    monkeypatch.setenv(MAX_MEMORY_VARIABLE, "16")  # a cap above what is free now does not raise the limit
+    assert memory_limit() == (3 * GB, AVAILABLE_MEMORY)
     for bad in ("lots", "-1", "0", "nan", "inf"):
         monkeypatch.setenv(MAX_MEMORY_VARIABLE, bad)
         with pytest.raises(Tex4DInputError, match=f"the environment variable is '{bad}'"):
             memory_limit()
 
 
-def test_the_lower_of_a_nodes_own_limit_and_the_variable_applies(monkeypatch):
+def test_a_stage_that_would_not_fit_in_the_memory_left_is_refused(fake_system):
+    """Earlier stages' outputs hold memory: what counts is what is free now, not the machine's size."""
+    fake_system(available_gb=2)
+    check_memory(GB, "a batch", "count", "Lower count")
+    with pytest.raises(Tex4DInputError) as refused:
+        check_memory(3 * GB, "a batch", "count", "Lower count")
+    assert str(refused.value) == (
+        "input 'count': a batch would need about 3.00 GB, above the memory available now, 2.00 GB. "
+        "Lower count, or raise the free memory (close other programs) if the memory is there."
+    )
+
+
+def test_the_lower_of_a_nodes_own_limit_and_the_variable_applies(fake_system, monkeypatch):
+    fake_system(available_gb=64)
     monkeypatch.setenv(MAX_MEMORY_VARIABLE, "2")
     check_memory(GB, "a batch", "count", "Lower count", own_limit_bytes=4 * GB, own_limit_name="max_gb")
     with pytest.raises(Tex4DInputError) as refused:
