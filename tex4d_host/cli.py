@@ -76,6 +76,7 @@ def _command_run(args) -> int:
         pack=args.pack,
         host=host,
         handle_ctrl_c=True,
+        keep_outputs=False,  # one run per process: nothing to reuse, so hold only what later nodes read
     )
     print(_summary(result, time.perf_counter() - started))
     return 0

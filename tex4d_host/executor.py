@@ -1,4 +1,9 @@
-"""Running a validated prompt: the nodes the output nodes need, upstream first, each once, reusing the cache."""
+"""Running a validated prompt: the nodes the output nodes need, upstream first, each once, reusing the cache.
+
+With keep_outputs=False (the command line: one run per process, like ComfyUI's --cache-none) nothing
+is cached and a node's outputs are let go as soon as the last node that reads them has run, so a
+long run holds only the outputs still ahead of it (the views and their decoded images, not also
+every depth preview and mask made on the way)."""
 
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ import torch
 from .errors import NodeExecutionError, WorkflowInterrupted
 from .execution_cache import ExecutionCache, node_keys
 from .node_call import HiddenContext, call_arguments, interpret_return
-from .prompt_graph import execution_order
+from .prompt_graph import execution_order, node_links
 from .validation import ValidatedPrompt
 
 
@@ -61,8 +66,10 @@ def execute_prompt(
     observer: ExecutionObserver | None = None,
     before_node: Callable[[], None] | None = None,
     extra_pnginfo: Any = None,
+    keep_outputs: bool = True,
 ) -> ExecutionResult:
-    """Run `validated` (which must have no problems). Raises NodeExecutionError or WorkflowInterrupted."""
+    """Run `validated` (which must have no problems). Raises NodeExecutionError or WorkflowInterrupted.
+    With keep_outputs=False the result's outputs are empty (see the module docstring)."""
     if not validated.ok:
         raise ValueError("execute_prompt needs a prompt that passed validation")
     observer = observer or _Unobserved()
@@ -72,6 +79,7 @@ def execute_prompt(
     node_classes = {node_id: classes[prompt[node_id]["class_type"]] for node_id in order}
     keys = node_keys(prompt, order, classes, hidden)
     cache.start_prompt(keys, node_classes)
+    last_reader = _last_readers(prompt, order)
 
     outputs: dict[str, tuple] = {}
     ui: dict[str, dict] = {}
@@ -82,7 +90,7 @@ def execute_prompt(
         for index, node_id in enumerate(order, start=1):
             cls = node_classes[node_id]
             class_type = prompt[node_id]["class_type"]
-            result = cache.lookup(keys[node_id])
+            result = cache.lookup(keys[node_id]) if keep_outputs else None
             if result is not None:
                 reused.append(node_id)
                 observer.node_finished(index, total, node_id, class_type, 0.0, True)
@@ -91,13 +99,27 @@ def execute_prompt(
                 observer.node_started(index, total, node_id, class_type)
                 started = time.perf_counter()
                 result = _run_node(node_id, prompt[node_id], cls, outputs, hidden, cache, executed + reused)
-                cache.store(keys[node_id], result)
+                if keep_outputs:
+                    cache.store(keys[node_id], result)
                 executed.append(node_id)
                 observer.node_finished(index, total, node_id, class_type, time.perf_counter() - started, False)
             outputs[node_id] = result.outputs
             if result.ui is not None:
                 ui[node_id] = result.ui
+            if not keep_outputs:
+                for done in [done for done in outputs if last_reader.get(done, node_id) == node_id]:
+                    del outputs[done]
+            del result
     return ExecutionResult(outputs, ui, tuple(executed), tuple(reused))
+
+
+def _last_readers(prompt: Mapping[str, Mapping], order: list[str]) -> dict[str, str]:
+    """node id -> the last node in `order` that reads one of its outputs (nodes nobody reads are absent)."""
+    readers: dict[str, str] = {}
+    for node_id in order:
+        for _, origin, _ in node_links(prompt[node_id]):
+            readers[origin] = node_id
+    return readers
 
 
 def _check_before(before_node, node_id, class_type, completed) -> None:

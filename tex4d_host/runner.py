@@ -100,12 +100,14 @@ def run_workflow(
     console: ConsoleProgress | None = None,
     overrides_are_text: bool = False,
     handle_ctrl_c: bool = False,
+    keep_outputs: bool = True,
 ) -> RunResult:
     """Validate and run a workflow headless.
 
     `overrides` maps "NODE.INPUT" (NODE: id, title or class type) to a value. Folders default
     to ./output, ./input, ./temp; or pass a prepared `host`. Raises WorkflowValidationError
-    (nothing ran), NodeExecutionError or WorkflowInterrupted.
+    (nothing ran), NodeExecutionError or WorkflowInterrupted. keep_outputs=False caches nothing and
+    lets each output go once its last reader has run (the result's outputs are then empty).
     """
     if host is not None and (output_dir, input_dir, temp_dir, console) != (None, None, None, None):
         raise TypeError("pass either a host or folders/console, not both")
@@ -128,6 +130,7 @@ def run_workflow(
                 observer=host.console,
                 before_node=host.before_node,
                 extra_pnginfo=prepared.extra_pnginfo,
+                keep_outputs=keep_outputs,
             )
         except HostError as error:
             error.files_written = _own_files(host, before, [])

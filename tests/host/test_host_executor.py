@@ -92,6 +92,27 @@ def test_the_process_cache_is_the_default(toy, tmp_path):
     PROCESS_CACHE.clear()
 
 
+TWO_TENSORS = api(
+    ("1", "ToyTensor", {"size": 10}),
+    ("2", "ToyTensorSink", {"tensor": ["1", 0]}),
+    ("3", "ToyTensor", {"size": 20}),
+    ("4", "ToyTensorSink", {"tensor": ["3", 0]}),
+)
+
+
+def test_without_keeping_outputs_each_is_let_go_after_its_last_reader(toy, cache, tmp_path):
+    """The command line's mode: node 1's tensor is gone by the time node 4 runs, and nothing is cached."""
+    result = run(TWO_TENSORS, toy, cache, tmp_path, keep_outputs=False)
+    assert result.executed == ("1", "2", "3", "4")
+    assert result.ui["2"] == {"alive": [1]} and result.ui["4"] == {"alive": [1]}
+    assert result.outputs == {} and run(TWO_TENSORS, toy, cache, tmp_path).cached == ()
+
+
+def test_keeping_outputs_holds_every_output_for_the_cache(toy, cache, tmp_path):
+    result = run(TWO_TENSORS, toy, cache, tmp_path)
+    assert result.ui["4"] == {"alive": [2]} and result.outputs["3"][0].shape == (20,)
+
+
 def test_other_folders_start_without_cached_results(toy, cache, tmp_path):
     prompt = api(
         ("1", "ToyNumber", {"value": 1.0}),

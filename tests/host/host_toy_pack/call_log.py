@@ -2,6 +2,7 @@
 
 CALLS: list[tuple[str, dict]] = []
 STATE = {"version": 1}  # what ToyVersioned.IS_CHANGED reports
+TENSORS: list = []  # weak references to the tensors ToyTensor made
 
 
 def record(node: str, **inputs) -> None:
@@ -14,4 +15,5 @@ def names() -> list[str]:
 
 def reset() -> None:
     CALLS.clear()
+    TENSORS.clear()
     STATE["version"] = 1

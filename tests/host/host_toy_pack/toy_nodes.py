@@ -1,10 +1,13 @@
 import time
+import weakref
+
+import torch
 
 from tex4d_core import host_hooks
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.export.output_files import write_new_file
 
-from .call_log import STATE, record
+from .call_log import STATE, TENSORS, record
 
 NUMBER = ("FLOAT", {"default": 1.0, "min": -100.0, "max": 100.0, "tooltip": "a number"})
 LINKED_NUMBER = ("FLOAT", {"forceInput": True, "tooltip": "a number from a link"})
@@ -215,6 +218,41 @@ class ToyFailing:
         return (1.0, 2.0)
 
 
+class ToyTensor:
+    """Makes a tensor and keeps only a weak reference to it, so tests can see when the host lets it go."""
+
+    CATEGORY = "Toy"
+    RETURN_TYPES = ("TOY_TENSOR",)
+    FUNCTION = "run"
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {"required": {"size": ("INT", {"default": 4, "min": 1, "max": 1000})}}
+
+    def run(self, size):
+        record("ToyTensor", size=size)
+        tensor = torch.zeros(size)
+        TENSORS.append(weakref.ref(tensor))
+        return (tensor,)
+
+
+class ToyTensorSink:
+    """An output node that reports how many ToyTensor tensors are still alive when it runs."""
+
+    CATEGORY = "Toy"
+    RETURN_TYPES = ()
+    FUNCTION = "run"
+    OUTPUT_NODE = True
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {"required": {"tensor": ("TOY_TENSOR",)}}
+
+    def run(self, tensor):
+        record("ToyTensorSink", size=tensor.numel())
+        return {"ui": {"alive": [sum(reference() is not None for reference in TENSORS)]}}
+
+
 _CLASSES = [
     ToyNumber,
     ToySeeded,
@@ -226,6 +264,8 @@ _CLASSES = [
     ToyChecked,
     ToySlowWriter,
     ToyFailing,
+    ToyTensor,
+    ToyTensorSink,
 ]
 NODE_CLASS_MAPPINGS = {cls.__name__: cls for cls in _CLASSES}
 NODE_DISPLAY_NAME_MAPPINGS = {cls.__name__: cls.__name__.replace("Toy", "Toy ") for cls in _CLASSES}
