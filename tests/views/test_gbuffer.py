@@ -233,6 +233,7 @@ def test_depth_images_convention():
     assert image[1, 1, 1, 0] == pytest.approx(1.0)  # index 1 = view 0, keyframe 1 (view-major)
     assert image[2, 2, 2, 0] == pytest.approx(1.0) and image[3, 2, 2, 0] == pytest.approx(1.0)
     assert (image[~mask.reshape(4, 4, 4)] == 0).all()
+    assert image.stride(-1) == 0  # one grey channel shown three times: a third of the memory
 
 
 def test_camera_inside_a_closed_box_sees_a_wall_through_every_pixel():

@@ -225,9 +225,12 @@ def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1
     Each view is normalised over its foreground in all its keyframes (so its video does not
     flicker): the nearest point is 1, the farthest `far_level`, which keeps the far side of
     the object distinct from the background.
+
+    The three channels are one grey level: the image is a read-only expanded view of one channel
+    (a third of the memory: 1.6 GB instead of 5 GB for 7 views x 100 keyframes at 768 px).
     """
     num_views, num_keyframes, height, width = depth.shape
-    images = torch.zeros(num_views, num_keyframes, height, width, 3, dtype=torch.float32, device=depth.device)
+    grey = torch.zeros(num_views, num_keyframes, height, width, dtype=torch.float32, device=depth.device)
     for view in range(num_views):  # one view at a time keeps the temporaries small
         foreground = mask[view]
         inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
@@ -235,5 +238,5 @@ def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1
             continue
         near, far = inverse.max(), inverse.min()
         fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
-        images[view][foreground] = (far_level + (1.0 - far_level) * fraction)[:, None].expand(-1, 3)
-    return images.reshape(num_views * num_keyframes, height, width, 3)
+        grey[view][foreground] = far_level + (1.0 - far_level) * fraction
+    return grey.reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)

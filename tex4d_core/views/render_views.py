@@ -15,8 +15,9 @@ from .gbuffer import estimate_gbuffer_bytes, render_gbuffers
 from .keyframes import keyframe_indices
 from .rendered_views import Views
 
-# Made alongside the views by RenderDepthViews: the depth IMAGE (3 float32) and MASK (float32) per RGB pixel.
-PREVIEW_BYTES_PER_PIXEL = 12 + 4
+# Made alongside the views by RenderDepthViews: the depth IMAGE (one float32, expanded to 3 channels)
+# and MASK (float32) per RGB pixel.
+PREVIEW_BYTES_PER_PIXEL = 4 + 4
 
 
 def views_memory_bytes(num_views: int, num_keyframes: int, resolution: int, latent_downscale: int) -> int:
