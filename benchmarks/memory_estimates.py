@@ -60,8 +60,12 @@ def _measure(stage: str, scale: int) -> dict:
         rig = rig_spec(PAPER_PRESET)
         if stage == "views":
 
-            def run():
-                return render_views(mesh, rig, keyframe_interval=3, resolution=resolution)
+            from tex4d_host.pack_loader import load_pack
+
+            node = load_pack().node_class_mappings["Tex4DRenderDepthViews"]()
+
+            def run():  # the node: the views and the depth images and masks it makes from them
+                return node.render(mesh, 3, False, resolution, 8)
 
             estimate = views_memory_bytes(rig.num_views, len(range(0, frames, 3)), resolution, 8)
             what = f"{rig.num_views} views x {len(range(0, frames, 3))} keyframes at {resolution} px"
