@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 
+from ..tex4d_core import host_hooks
 from ..tex4d_core.uv import OVERLAP_LIMIT, UV_SOURCES, UnwrapOptions, atlas_preview, unwrap_uvs
 from ..tex4d_core.views import PAPER_PRESET, PROJECTIONS, RIG_PRESETS, depth_images, render_views, rig_spec
 from .node_base import Tex4DNode, register
@@ -345,9 +346,9 @@ class RenderDepthViews(Tex4DNode):
             int(latent_downscale),
             int(float(max_memory_gb) * 2**30),
         )
-        size = views.rgb.image_size
-        masks = views.rgb.mask.reshape(-1, size, size).float()
-        return views, depth_images(views.rgb.depth, views.rgb.mask), masks
+        size, dtype = views.rgb.image_size, host_hooks.intermediate_dtype()
+        masks = views.rgb.mask.reshape(-1, size, size).to(dtype)
+        return views, depth_images(views.rgb.depth, views.rgb.mask, dtype=dtype), masks
 
 
 NODE_CLASS_MAPPINGS, NODE_DISPLAY_NAME_MAPPINGS = register(UnwrapUV, CameraRig, RenderDepthViews)

@@ -141,7 +141,7 @@ class InterpolateTextures(Tex4DNode):
             )
         refuse_non_finite(textures, "keyframe_textures", "the node that made these textures produced NaN or infinity.")
         sequence = TextureSequence(
-            keyframe_textures=textures.float(),
+            keyframe_textures=textures if textures.dtype == torch.float16 else textures.float(),
             keyframe_indices=views.keyframes.long(),
             num_frames=views.mesh.num_frames,
             after_last=after_last,

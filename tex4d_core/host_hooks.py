@@ -2,7 +2,9 @@
 
 Progress, interruption, the input/output/temp folders, which folder typed paths may read
 from, the model folders (kind "tex4d": ComfyUI/models/tex4d/..., registered with ComfyUI's
-folder_paths when the pack runs there), the torch device and which outputs a run made go through
+folder_paths when the pack runs there), the torch device, the dtype of the images and masks nodes
+hand each other (float32, or float16 where the host runs with fp16 intermediates, as ComfyUI's
+--fp16-intermediates does) and which outputs a run made go through
 these functions. Inside ComfyUI they map to ComfyUI's own facilities; the pack's headless host
 installs itself with `use_host`; plain library use gets quiet defaults. Node and library code never
 ask which host they are in.
@@ -40,6 +42,7 @@ class Host(Protocol):
     def temp_directory(self) -> Path: ...
     def readable_root(self) -> Path | None: ...
     def torch_device(self) -> torch.device: ...
+    def intermediate_dtype(self) -> torch.dtype: ...
     def model_folder_roots(self, kind: str) -> list[Path]: ...
     def model_folder_choices(self, kind: str) -> list[str] | None: ...
     def wrote(self, path: Path) -> None: ...
@@ -76,6 +79,9 @@ class LibraryHost:
 
     def torch_device(self) -> torch.device:
         return torch.device("cpu")
+
+    def intermediate_dtype(self) -> torch.dtype:
+        return torch.float32
 
     def model_folder_roots(self, kind: str) -> list[Path]:
         return [self.root / "models" / kind]
@@ -142,6 +148,13 @@ class ComfyUIHost:
         import comfy.model_management  # pyright: ignore[reportMissingImports]
 
         return comfy.model_management.get_torch_device()
+
+    def intermediate_dtype(self) -> torch.dtype:
+        """float16 when ComfyUI runs with --fp16-intermediates (ComfyUI 0.3x and later), else float32."""
+        import comfy.model_management  # pyright: ignore[reportMissingImports]
+
+        chosen = getattr(comfy.model_management, "intermediate_dtype", None)
+        return chosen() if chosen is not None else torch.float32
 
     def model_folder_roots(self, kind: str) -> list[Path]:
         """ComfyUI/models/<kind> (registered on first use) and any folders extra_model_paths.yaml adds."""
@@ -242,6 +255,12 @@ def torch_device() -> torch.device:
     return active_host().torch_device()
 
 
+def intermediate_dtype() -> torch.dtype:
+    """The dtype of the IMAGE and MASK outputs of nodes that make large ones (views, decoded views,
+    textures, coverage, preview frames); inputs of either dtype are accepted everywhere."""
+    return active_host().intermediate_dtype()
+
+
 def model_folder_roots(kind: str = MODEL_FOLDER_KIND) -> list[Path]:
     """The folders models of `kind` are looked up in, the first being where a user should put them."""
     return active_host().model_folder_roots(kind)
@@ -294,6 +313,7 @@ __all__ = [
     "temp_directory",
     "readable_root",
     "torch_device",
+    "intermediate_dtype",
     "model_folder_roots",
     "model_folder_choices",
     "model_folder",

@@ -51,6 +51,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--temp-dir", type=Path, default=Path("temp"), help="temporary files (default: ./temp)")
     run.add_argument("--device", default=None, help="torch device for the nodes (default: cuda if available, else cpu)")
+    run.add_argument(
+        "--fp16-intermediates",
+        action="store_true",
+        help="hand images and masks between nodes as float16, half the memory (as ComfyUI's flag of that name)",
+    )
     run.add_argument("--traceback", action="store_true", help="show the Python traceback when a node fails")
 
     validate = commands.add_parser("validate", help="check a workflow without running it")
@@ -67,7 +72,14 @@ def _overrides(assignments: list[str]) -> dict[str, str]:
 
 def _command_run(args) -> int:
     console = ConsoleProgress(sys.stderr)
-    host = HeadlessHost(args.output_dir, args.input_dir, args.temp_dir, device=args.device, console=console)
+    host = HeadlessHost(
+        args.output_dir,
+        args.input_dir,
+        args.temp_dir,
+        device=args.device,
+        fp16_intermediates=args.fp16_intermediates,
+        console=console,
+    )
     started = time.perf_counter()
     result = run_workflow(
         args.workflow,

@@ -61,6 +61,7 @@ class HeadlessHost:
         temp_dir: Path | str | None = None,
         *,
         device: str | torch.device | None = None,
+        fp16_intermediates: bool = False,
         console: ConsoleProgress | None = None,
     ):
         cwd = Path.cwd()
@@ -69,6 +70,7 @@ class HeadlessHost:
         self.temp_dir = Path(temp_dir) if temp_dir is not None else cwd / "temp"
         self.models_dir = cwd / "models"
         self.device = torch.device(device) if device is not None else None
+        self.fp16_intermediates = fp16_intermediates
         self.console = console
         self.interrupt = InterruptFlag()
         self.written: list[Path] = []  # outputs this run made (host_hooks.wrote), in order
@@ -98,6 +100,9 @@ class HeadlessHost:
         if self.device is not None:
             return self.device
         return torch.device("cuda") if torch.cuda.is_available() else torch.device("cpu")
+
+    def intermediate_dtype(self) -> torch.dtype:
+        return torch.float16 if self.fp16_intermediates else torch.float32
 
     def model_folder_roots(self, kind: str) -> list[Path]:
         return [self.models_dir / kind]

@@ -7,7 +7,7 @@ import torch
 import trimesh
 
 from tex4d_core.mesh.mesh_sequence import MeshSequence
-from tex4d_host import load_pack
+from tex4d_host import HeadlessHost, load_pack
 
 
 def _node(name: str):
@@ -51,6 +51,17 @@ def test_render_depth_views_outputs_are_view_major():
     assert (depth[masks == 0] == 0).all() and (depth[masks > 0] > 0).all()
     # framed on the whole animation: the same rig for every keyframe, every frame in view
     assert not views.rgb.mask[:, :, 0, :].any() and not views.rgb.mask[:, :, -1, :].any()
+
+
+def test_with_fp16_intermediates_the_depth_images_and_masks_are_float16(tmp_path):
+    """The host's choice (ComfyUI's --fp16-intermediates, the command line's flag of that name) halves them."""
+    mesh = bouncing_ball()
+    _, wide_depth, wide_masks = render(mesh)
+    with HeadlessHost(tmp_path / "out", fp16_intermediates=True).installed():
+        _, depth, masks = render(mesh)
+    assert depth.dtype == torch.float16 and masks.dtype == torch.float16 and depth.stride(-1) == 0
+    assert torch.equal(masks.float(), wide_masks)
+    assert torch.allclose(depth.float(), wide_depth, atol=1e-3)
 
 
 def test_default_rig_is_the_papers_and_custom_rigs_work():

@@ -105,3 +105,17 @@ def test_frames_outside_the_sequence_are_refused():
         seq.blend_weights(-1)
     with pytest.raises(IndexError):
         list(seq.frames(2, 5))
+
+
+def test_float16_keyframes_give_float32_frames_equal_to_the_float32_sequence():
+    """With fp16 intermediates the bake hands over float16 textures; frames still come out float32."""
+    keys = torch.rand(3, 8, 8, 3)
+    wide = TextureSequence(keys, torch.tensor([0, 3, 6]), 9, "extrapolate")
+    half = TextureSequence(keys.half(), torch.tensor([0, 3, 6]), 9, "extrapolate")
+    for index in range(9):
+        frame = half.frame(index)
+        assert frame.dtype == torch.float32
+        assert torch.allclose(frame, wide.frame(index), atol=2e-3)
+    assert torch.equal(half.frame(3), keys[1].half().float())
+    half.frame(3).fill_(0.0)  # a frame is the caller's own: the keyframes stay as they were
+    assert torch.equal(half.keyframe_textures[1], keys[1].half())

@@ -7,7 +7,8 @@ which would return the next keyframe's texture at every keyframe.) Frames before
 first keyframe hold it; frames after the last either hold it or continue the last
 segment's slope ("extrapolate"), clamped to 0..1.
 
-Only keyframe textures are stored: 72 frames at 1536^2 would be 2 GB as float32.
+Only keyframe textures are stored (float16 where the host hands images over so): 72 frames at
+1536^2 would be 2 GB as float32. Frames come out as float32.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ AFTER_LAST_MODES = ("hold", "extrapolate")
 
 @dataclass(frozen=True, eq=False)
 class TextureSequence:
-    keyframe_textures: torch.Tensor  # (K, S, S, 3) float32 in 0..1, row 0 is v = 1 (top)
+    keyframe_textures: torch.Tensor  # (K, S, S, 3) float32 or float16 in 0..1, row 0 is v = 1 (top)
     keyframe_indices: torch.Tensor  # (K,) int64 frame index of each keyframe, increasing
     num_frames: int  # frames of the mesh sequence (F)
     after_last: str = "hold"  # frames after the last keyframe: "hold" or "extrapolate"
@@ -36,8 +37,8 @@ class TextureSequence:
             or textures.shape[0] < 1
         ):
             raise ValueError(f"keyframe_textures must be (K, S, S, 3) with K >= 1, got {tuple(textures.shape)}")
-        if textures.dtype != torch.float32:
-            raise ValueError(f"keyframe_textures must be float32, got {textures.dtype}")
+        if textures.dtype not in (torch.float32, torch.float16):
+            raise ValueError(f"keyframe_textures must be float32 or float16, got {textures.dtype}")
         if indices.dim() != 1 or indices.shape[0] != textures.shape[0]:
             raise ValueError(
                 f"keyframe_indices must be ({textures.shape[0]},) for {textures.shape[0]} textures, got {tuple(indices.shape)}"
@@ -83,10 +84,9 @@ class TextureSequence:
     def frame(self, frame: int) -> torch.Tensor:
         """(S, S, 3) float32 texture of `frame` (a new tensor; the sequence's own are never handed out)."""
         k0, k1, w = self.blend_weights(frame)
-        first = self.keyframe_textures[k0]
         if w == 0.0:
-            return first.clone()
-        blended = torch.lerp(first, self.keyframe_textures[k1], w)
+            return self.keyframe_textures[k0].to(torch.float32, copy=True)
+        blended = torch.lerp(self.keyframe_textures[k0].float(), self.keyframe_textures[k1].float(), w)
         return blended.clamp_(0.0, 1.0) if w > 1.0 else blended
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[torch.Tensor]:

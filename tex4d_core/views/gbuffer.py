@@ -218,7 +218,9 @@ def render_gbuffers(
     return GBuffer(image_size=size, depth=depth, mask=mask, **surface)
 
 
-def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1) -> torch.Tensor:
+def depth_images(
+    depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1, dtype: torch.dtype = torch.float32
+) -> torch.Tensor:
     """(V, K, H, W) depth and mask -> ComfyUI IMAGE (V*K, H, W, 3), view-major, in the depth
     ControlNet convention: inverse depth, near = white, background 0.
 
@@ -239,4 +241,4 @@ def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1
         near, far = inverse.max(), inverse.min()
         fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
         grey[view][foreground] = far_level + (1.0 - far_level) * fraction
-    return grey.reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)
+    return grey.to(dtype).reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)

@@ -16,7 +16,7 @@ from .keyframes import keyframe_indices
 from .rendered_views import Views
 
 # Made alongside the views by RenderDepthViews: the depth IMAGE (one float32, expanded to 3 channels)
-# and MASK (float32) per RGB pixel.
+# and MASK (float32) per RGB pixel; half that with fp16 intermediates, which the estimate ignores.
 PREVIEW_BYTES_PER_PIXEL = 4 + 4
 
 
