@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from tests.export_test_data import two_key_textures, waving_grid
+from tex4d_core import memory_guard
 from tex4d_core.backends import AnalyticPriorDenoiser
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.export.animated_glb_export import animated_glb_bytes
 from tex4d_core.export.texture_sequence_export import save_texture_sequence
-from tex4d_core import memory_guard
 from tex4d_core.memory_guard import AVAILABLE_MEMORY, MAX_MEMORY_VARIABLE, check_memory, memory_limit
 from tex4d_core.mesh import load_mesh_sequence
 from tex4d_core.sync import SamplerOptions, sample_synced
