@@ -196,6 +196,24 @@ def test_exit_codes_in_process(toy, capsys, workflow_file, tmp_path):
     assert code == 1 and "Traceback" in err and "raise RuntimeError" in err
 
 
+def test_run_passes_the_device_and_fp16_intermediates_to_the_nodes(toy, capsys, tmp_path):
+    path = tmp_path / "settings.json"
+    path.write_text(
+        json.dumps(
+            {
+                "1": {"class_type": "ToyHostSettings", "inputs": {}},
+                "2": {"class_type": "ToySaveText", "inputs": {"text": ["1", 0], "filename_prefix": "s"}},
+            }
+        )
+    )
+    for flags, expected in (([], "torch.float32 cpu"), (["--fp16-intermediates"], "torch.float16 cpu")):
+        out = tmp_path / f"out{len(flags)}"
+        code, _, _ = run_main(
+            capsys, "run", path, "--pack", TOY_PACK_DIR, "--output-dir", out, "--device", "cpu", *flags
+        )
+        assert code == 0 and (out / "s_00001_.txt").read_text() == expected
+
+
 def test_ambiguous_and_typed_overrides(toy, capsys, tmp_path):
     two = {
         "1": {"class_type": "ToyNumber", "inputs": {"value": 1.0}},

@@ -82,6 +82,21 @@ class ToyText:
         return (f"{label}={value}",)
 
 
+class ToyHostSettings:
+    """The host's intermediate dtype and torch device, as text."""
+
+    CATEGORY = "Toy"
+    RETURN_TYPES = ("TOY_TEXT",)
+    FUNCTION = "run"
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {"required": {}}
+
+    def run(self):
+        return (f"{host_hooks.intermediate_dtype()} {host_hooks.torch_device()}",)
+
+
 class ToySaveText:
     CATEGORY = "Toy"
     RETURN_TYPES = ()
@@ -258,6 +273,7 @@ _CLASSES = [
     ToySeeded,
     ToyDouble,
     ToyText,
+    ToyHostSettings,
     ToySaveText,
     ToyShow,
     ToyNumberSink,
