@@ -1,6 +1,7 @@
 import pytest
 import torch
 
+from tests.devices import DEVICES
 from tests.sampler_scenes import render_views, ring_rig, wobbling_sphere
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.sync.background import shared_background_mix, shared_background_x0
@@ -115,3 +116,25 @@ def test_views_that_see_nothing_are_refused_with_the_fix():
     assert not bool(views.latent.mask.any())  # far away: the sphere falls between the pixel centres
     with pytest.raises(Tex4DInputError, match="resolution"):
         build_texture_sync(views, 16, torch.tensor([0, 1]))
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_operators_move_to_a_device_and_give_the_cpus_values_there(scene, device):
+    _, sync = scene
+    moved = sync.to(torch.device(device))
+    tensors = [value for value in vars(moved).values() if isinstance(value, torch.Tensor)]
+    assert len(tensors) == 11 and all(tensor.device.type == device for tensor in tensors)  # the sparse gather too
+    assert moved.texel_map is sync.texel_map  # the build's record stays on the CPU
+    rows, images = torch.randn(sync.num_rows, 3), torch.randn(3, 3, 2, 32, 32)
+    for background in (torch.randn(3, 32, 32, 3), torch.randn(3, 3, 32, 32, 3)):
+        rendered = moved.render(rows.to(device), background.to(device))
+        assert rendered.device.type == device
+        assert torch.equal(rendered.cpu(), sync.render(rows, background))  # a gather: exact on any device
+    aggregated = moved.aggregate(images.to(device), 3.0)
+    assert aggregated.device.type == device
+    assert torch.allclose(aggregated.cpu(), sync.aggregate(images, 3.0), rtol=0, atol=1e-5)
+    reference = combine_reference(rows, sync.first_rows)
+    dense = moved.to_dense(rows.to(device), combine_reference(rows.to(device), moved.first_rows))
+    assert torch.equal(dense.cpu(), sync.to_dense(rows, reference))
+    statistics = (sync.coverage(), sync.rows_read_by_several_views(), sync.shared_pixel_fraction())
+    assert (moved.coverage(), moved.rows_read_by_several_views(), moved.shared_pixel_fraction()) == statistics

@@ -16,6 +16,10 @@ alpha ramps every step; its columns are only the foreground pixels the taps touc
 the product in cache. A row that a pixel reads but whose surface point the texel-centric gather
 found hidden in that keyframe (silhouettes, grazing faces) gathers the pixels that read it
 instead, so every rendered row is covered.
+
+Device: built on the CPU, where the texel map's ray casts run; `to(device)` gives the operators on
+the run's device (once per run), so that every step's render and aggregate run there. The texel
+map stays on the CPU: it is the record of the build, which the run's statistics read.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import torch
 from ..errors import Tex4DInputError
 from ..uv import TexelLayout, rasterize_uv_layout
 from ..views import Views
+from .device_copies import with_tensors_on
 from .reference_uv import first_covered_rows
 from .texel_map import ViewTexelMap, build_view_texel_map
 
@@ -47,6 +52,8 @@ class TextureSync:
     background_pixel: torch.Tensor  # (V*K*h*w,) int64 1 on background pixels, 0 on foreground
     per_view_offset: torch.Tensor  # (V*K*h*w,) int64 v * K * h * w: shift to per-view backgrounds
     covered: torch.Tensor  # (E,) bool row has an x0 estimate
+    row_keyframe: torch.Tensor  # (E,) int64 keyframe of each row (the texel map's entry_keyframe)
+    row_texel: torch.Tensor  # (E,) int64 compact texel of each row (the texel map's entry_texel)
     hidden_rows: int  # rows filled from the pixels that read them
     first_rows: torch.Tensor  # (T,) int64 row each texel's reference UV value comes from, -1 never covered
 
@@ -59,8 +66,12 @@ class TextureSync:
         return self.texel_map.num_entries
 
     @property
-    def row_texel(self) -> torch.Tensor:
-        return self.texel_map.entry_texel
+    def device(self) -> torch.device:
+        return self.pixel_source.device
+
+    def to(self, device: torch.device) -> TextureSync:
+        """These operators on `device` (sharing the tensors already there); the texel map stays where it is."""
+        return with_tensors_on(self, device)
 
     def render(self, rows: torch.Tensor, background: torch.Tensor) -> torch.Tensor:
         """(E, C) row values and channel-last background latents, (K, h, w, C) shared by the views or
@@ -88,15 +99,13 @@ class TextureSync:
         """(E, C) rows and the (T, C) reference -> (K, T, C) keyframe textures, the reference where no row is kept."""
         num_keyframes, num_texels, channels = self.texel_map.num_keyframes, self.layout.num_texels, rows.shape[-1]
         dense = reference[None].expand(num_keyframes, -1, -1).reshape(-1, channels).clone()
-        dense[self.texel_map.entry_keyframe * num_texels + self.row_texel] = rows
+        dense[self.row_keyframe * num_texels + self.row_texel] = rows
         return dense.reshape(num_keyframes, num_texels, channels)
 
     def coverage(self) -> float:
         """Mean over keyframes of the fraction of the whole texture's chart texels that are covered
         (texels seen by a view but read by no pixel count as uncovered here)."""
-        per_keyframe = torch.bincount(
-            self.texel_map.entry_keyframe[self.covered], minlength=self.texel_map.num_keyframes
-        )
+        per_keyframe = torch.bincount(self.row_keyframe[self.covered], minlength=self.texel_map.num_keyframes)
         return float(per_keyframe.double().mean()) / max(self.full_layout_texels, 1)
 
     def rows_read_by_several_views(self) -> float:
@@ -104,7 +113,7 @@ class TextureSync:
         the state only there; elsewhere each row's noise is seen by one view alone."""
         num_views = self.texel_map.num_views
         foreground = self.background_pixel == 0
-        view = torch.arange(self.pixel_source.numel()) // (self.pixel_source.numel() // num_views)
+        view = torch.arange(self.pixel_source.numel(), device=self.device) // (self.pixel_source.numel() // num_views)
         pairs = torch.unique(self.pixel_source[foreground] * num_views + view[foreground])
         readers = torch.bincount(pairs // num_views, minlength=self.num_rows)
         read = readers > 0
@@ -191,6 +200,7 @@ def build_texture_sync(
     pixel_index = torch.arange(background.numel())
     images_per_view = num_keyframes * pixels_per_image
     cosine = views.latent.cosine[:, keyframes].float().clamp(MIN_COSINE, 1.0).reshape(-1)
+    row_keyframe, row_texel = texel_map.entry_keyframe, texel_map.entry_texel
     return TextureSync(
         texel_map=texel_map,
         gather_mode=x0_gather,
@@ -203,6 +213,8 @@ def build_texture_sync(
         background_pixel=background.long(),
         per_view_offset=pixel_index // images_per_view * images_per_view,
         covered=covered,
+        row_keyframe=row_keyframe,
+        row_texel=row_texel,
         hidden_rows=int(torch.unique(pixel_row[hidden_pixel]).numel()),
-        first_rows=first_covered_rows(texel_map.entry_keyframe, texel_map.entry_texel, covered, num_texels),
+        first_rows=first_covered_rows(row_keyframe, row_texel, covered, num_texels),
     )
