@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import torch
 
+from tests.devices import DEVICES, DeviceHost
 from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
 from tex4d_core.backends.gaussian_field import build_video_field
 from tex4d_core.errors import Tex4DInputError
+from tex4d_core.host_hooks import use_host
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views import GBuffer, Views
 from tex4d_core.views.cameras import CameraRig
@@ -153,3 +155,28 @@ def test_condition_needs_uv():
     )
     with pytest.raises(Tex4DInputError, match="UV"):
         AnalyticPriorDenoiser(spatial_compression=2).condition(no_uv, "", "", None)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_prior_computes_on_the_hosts_device_and_answers_on_the_latents(device):
+    views = synthetic_views()
+    prior = AnalyticPriorDenoiser(latent_channels=3, spatial_compression=2)
+    schedule = prior.schedule(10)
+    on_cpu = prior.condition(views, "", "", None)
+    with use_host(DeviceHost(device)):
+        cond = prior.condition(views, "", "", None)
+    field = cond.field
+    assert cond.mean_views.device.type == device and field.device.type == device
+    assert torch.equal(cond.mean_views.cpu(), on_cpu.mean_views)  # computed on the CPU, then moved
+    indices, z = torch.tensor([1, 0]), torch.randn(2, 3, 3, 6, 6)
+    expected = prior.predict_x0(z, 4, on_cpu, indices, 9.0, schedule)
+    for latents in (z, z.to(device)):
+        x0 = prior.predict_x0(latents, 4, cond, indices, 9.0, schedule)
+        assert x0.device == latents.device
+        assert torch.allclose(x0.cpu(), expected, rtol=0, atol=1e-5)
+    draws = prior.sample_prior(cond, indices, torch.Generator().manual_seed(2))
+    assert draws.device.type == device
+    cpu_draws = prior.sample_prior(on_cpu, indices, torch.Generator().manual_seed(2))
+    assert torch.allclose(draws.cpu(), cpu_draws, rtol=0, atol=1e-5)  # the same CPU noise, filtered there
+    assert torch.allclose(prior.preview(z.to(device)).cpu(), prior.preview(z), rtol=0, atol=1e-6)
+    assert torch.allclose(prior.decode(z.to(device)).cpu(), prior.decode(z), rtol=0, atol=1e-6)

@@ -15,6 +15,10 @@ cfg, the negative prompt and the first frame image are ignored.
 decode() is a fixed linear map from the C latent channels to RGB (channel c pushes the colour
 towards hue 2 pi c / C), rgb = clamp(0.5 + W @ latent, 0, 1), upsampled bilinearly by the spatial
 compression factor: a VAE stand-in. W[i, c] = gain (1 + cos(2 pi (c / C - i / 3))) / C.
+
+Device: condition() computes the mean views and the field on the CPU (so that every device gets
+the same values) and keeps them on the host's torch device, where predict_x0 and sample_prior
+compute, as a model's weights would live there; x0 goes back to the latents' device.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from typing import TYPE_CHECKING
 import torch
 import torch.nn.functional as F
 
+from .. import host_hooks
 from ..errors import Tex4DInputError
 from ..views import Views
 from .denoiser import Denoiser
@@ -152,10 +157,17 @@ class AnalyticPriorDenoiser(Denoiser):
         times = keyframe_time_fractions(num_keyframes)[None, :, None, None].expand(num_views, -1, size, size)
         texture = self.mean_latent(latent.uv, times, prompt)  # (V, K, h, w, C)
         mean = torch.where(latent.mask[..., None], texture, torch.full_like(texture, self.background_level))
+        device = host_hooks.torch_device()
         field = build_video_field(
-            num_keyframes, size, size, self.correlation_length, self.temporal_correlation, self.marginal_variance
+            num_keyframes,
+            size,
+            size,
+            self.correlation_length,
+            self.temporal_correlation,
+            self.marginal_variance,
+            device,
         )
-        return AnalyticConditioning(mean_views=mean.permute(0, 1, 4, 2, 3).contiguous(), field=field)
+        return AnalyticConditioning(mean_views=mean.permute(0, 1, 4, 2, 3).contiguous().to(device), field=field)
 
     def predict_x0(
         self,
@@ -167,19 +179,22 @@ class AnalyticPriorDenoiser(Denoiser):
         schedule: NoiseSchedule,
     ) -> torch.Tensor:
         a, s = schedule.coefficients(step_index)
-        mean = conditioning.mean_views[view_indices]
-        return mean + conditioning.field.posterior_mean(latents - a * mean, a, s)
+        mean = _views_of(conditioning.mean_views, view_indices)
+        x0 = mean + conditioning.field.posterior_mean(latents.to(mean.device) - a * mean, a, s)
+        return x0.to(latents.device)
 
     def sample_prior(
         self, conditioning: AnalyticConditioning, view_indices: torch.Tensor, generator: torch.Generator
     ) -> torch.Tensor:
         """Exact draws x0 = m + g of the prior for the given views, (B, K, C, h, w)."""
-        mean = conditioning.mean_views[view_indices]
+        mean = _views_of(conditioning.mean_views, view_indices)
         return mean + conditioning.field.sample(mean.shape[0], self.latent_channels, generator)
 
     def _to_rgb(self, latents: torch.Tensor) -> torch.Tensor:
         """(B, K, C, h, w) -> (B, K, 3, h, w) before clamping."""
-        return 0.5 + torch.einsum("ic,bkchw->bkihw", self.decode_matrix.to(latents), latents)
+        # not blocking: previews run every step, and a blocking copy waits for the GPU's queue
+        matrix = self.decode_matrix.to(latents.device, latents.dtype, non_blocking=True)
+        return 0.5 + torch.einsum("ic,bkchw->bkihw", matrix, latents)
 
     def decode(self, latents: torch.Tensor) -> torch.Tensor:
         batch, frames = latents.shape[:2]
@@ -194,6 +209,13 @@ class AnalyticPriorDenoiser(Denoiser):
     def solid_color_latent(self, rgb: torch.Tensor) -> torch.Tensor:
         target = torch.as_tensor(rgb, dtype=torch.float64).reshape(3, 1) - 0.5
         return (torch.linalg.pinv(self.decode_matrix.double()) @ target)[:, 0].float()
+
+
+def _views_of(per_view: torch.Tensor, view_indices: torch.Tensor) -> torch.Tensor:
+    """The rows `view_indices` (CPU int64, as the sampler passes them) of a tensor on any device. The
+    indices are copied without blocking: predict_x0 runs every step, and a blocking copy waits for
+    the GPU's queue."""
+    return per_view.index_select(0, view_indices.to(per_view.device, non_blocking=True))
 
 
 def keyframe_time_fractions(num_keyframes: int) -> torch.Tensor:

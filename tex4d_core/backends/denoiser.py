@@ -20,6 +20,11 @@ views.rgb.depth / views.rgb.mask (tex4d_core.views.depth_images turns them into 
 ControlNet images, view-major), the latent-resolution G-buffer is views.latent. It returns any
 object; the sampler only hands it back to predict_x0 together with the indices of the views in
 that call, so a backend keeps per-view conditioning and picks rows by view_indices.
+
+Devices. The sampler's latents live on the run's device (the host's torch device; inside
+ComfyUI's sampling, the latent's); view_indices are CPU int64. predict_x0 computes wherever the
+backend keeps its model and returns x0 on the latents' device. decode and solid_color_latent may
+answer on any device: the sampler copies decoded frames into a CPU IMAGE, colours onto its device.
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@ The 2-D DFT diagonalises S and the eigenvectors of R diagonalise the time axis, 
 observation z = a g + s eps (eps white) the posterior mean E[g | z] is one scalar Wiener gain
 a c / (a^2 c + s^2) per (temporal mode, spatial frequency) with c the covariance eigenvalue.
 Sampling uses the same circular statistics, so the posterior mean is exact for its samples.
+The field is built on the CPU in float64 and kept, in float32, on the device it is built for; its
+samples draw their white noise from a CPU generator, so they are the same draws on every device.
 """
 
 from __future__ import annotations
@@ -37,10 +39,14 @@ class StationaryVideoField:
         """(K, h, w // 2 + 1) covariance eigenvalue of each (temporal mode, frequency)."""
         return self.variance * self.temporal_eigenvalues[:, None, None] * self.spectrum[None]
 
+    @property
+    def device(self) -> torch.device:
+        return self.spectrum.device
+
     def sample(self, batch: int, channels: int, generator: torch.Generator) -> torch.Tensor:
-        """(batch, K, channels, h, w) float32 draws of the field."""
+        """(batch, K, channels, h, w) float32 draws of the field, on its device; `generator` is a CPU one."""
         white = torch.randn(batch, self.num_frames, channels, self.height, self.width, generator=generator)
-        return self._filter(white, self.eigenvalues().sqrt())
+        return self._filter(white.to(self.device), self.eigenvalues().sqrt())
 
     def posterior_mean(self, observation: torch.Tensor, a: float, s: float) -> torch.Tensor:
         """E[g | observation = a g + s eps] for observations (B, K, C, h, w)."""
@@ -75,16 +81,22 @@ def temporal_correlation_matrix(num_frames: int, correlation: float) -> torch.Te
 
 
 def build_video_field(
-    num_frames: int, height: int, width: int, correlation_length: float, temporal_correlation: float, variance: float
+    num_frames: int,
+    height: int,
+    width: int,
+    correlation_length: float,
+    temporal_correlation: float,
+    variance: float,
+    device: torch.device | str = "cpu",
 ) -> StationaryVideoField:
     if correlation_length < 0 or not 0 <= temporal_correlation < 1 or variance <= 0:
         raise ValueError("need correlation_length >= 0, 0 <= temporal_correlation < 1 and variance > 0")
     eigenvalues, modes = torch.linalg.eigh(temporal_correlation_matrix(num_frames, temporal_correlation))
     spectrum = spatial_spectrum(height, width, correlation_length)[:, : width // 2 + 1]
     return StationaryVideoField(
-        spectrum=spectrum.float(),
-        temporal_modes=modes.float(),
-        temporal_eigenvalues=eigenvalues.clamp_min(0).float(),
+        spectrum=spectrum.float().to(device),
+        temporal_modes=modes.float().to(device),
+        temporal_eigenvalues=eigenvalues.clamp_min(0).float().to(device),
         variance=float(variance),
         height=int(height),
         width=int(width),
