@@ -1,4 +1,5 @@
-"""Small scenes for the sampler tests: meshes with UVs rendered into Views."""
+"""Small scenes for the sampler tests: meshes with UVs rendered into Views, and the analytic prior
+on a part of a longer schedule (a run split into segments)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import math
 
 import torch
 
+from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
+from tex4d_core.backends.schedules import NoiseSchedule
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views import Views
 from tex4d_core.views.cameras import CameraRig
@@ -75,3 +78,21 @@ def render_views(mesh: MeshSequence, rig: CameraRig, keyframes, latent_size: int
     latent = render_gbuffers(mesh, rig, keyframes, latent_size, full=True)
     rgb = render_gbuffers(mesh, rig, keyframes, latent_size * compression, full=False)
     return Views(mesh=mesh, rig=rig, keyframes=keyframes, latent=latent, rgb=rgb)
+
+
+class ScheduleSlice(AnalyticPriorDenoiser):
+    """The analytic prior (3 channels, 2x spatial compression) sampled on steps first..last of a longer
+    schedule (what each of two experts gets from ComfyUI's sigmas)."""
+
+    def __init__(self, full: NoiseSchedule, first: int, last: int):
+        super().__init__(latent_channels=3, spatial_compression=2)
+        self.part = NoiseSchedule(
+            timesteps=full.timesteps[first:last],
+            signal=full.signal[first : last + 1],
+            noise=full.noise[first : last + 1],
+            family=full.family,
+        )
+
+    def schedule(self, steps):
+        assert steps == self.part.num_steps
+        return self.part

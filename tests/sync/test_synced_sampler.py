@@ -3,10 +3,16 @@ import math
 import pytest
 import torch
 
-from tests.sampler_scenes import orthographic_front_rig, render_views, ring_rig, screen_quad, wobbling_sphere
+from tests.sampler_scenes import (
+    ScheduleSlice,
+    orthographic_front_rig,
+    render_views,
+    ring_rig,
+    screen_quad,
+    wobbling_sphere,
+)
 from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
 from tex4d_core.backends.denoiser import latent_frame_count, latent_frame_keyframes
-from tex4d_core.backends.schedules import NoiseSchedule
 from tex4d_core.errors import Tex4DInputError, Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
 from tex4d_core.sync.sampler_options import SamplerOptions, alpha_per_step
@@ -288,35 +294,17 @@ def test_options_are_validated():
     assert SamplerOptions(steps=50, sync_end=0.8).synced_steps == 40
 
 
-class _ScheduleSlice(AnalyticPriorDenoiser):
-    """The analytic prior sampled on steps first..last of a longer schedule (what each of two experts
-    gets from ComfyUI's sigmas)."""
-
-    def __init__(self, full: NoiseSchedule, first: int, last: int):
-        super().__init__(latent_channels=3, spatial_compression=2)
-        self.part = NoiseSchedule(
-            timesteps=full.timesteps[first:last],
-            signal=full.signal[first : last + 1],
-            noise=full.noise[first : last + 1],
-            family=full.family,
-        )
-
-    def schedule(self, steps):
-        assert steps == self.part.num_steps
-        return self.part
-
-
 @pytest.mark.parametrize(("sync_end", "background"), [(1.0, "learned"), (0.5, "learned"), (1.0, "random")])
 def test_a_run_split_in_two_segments_equals_the_whole_run(sphere_scene, sync_end, background):
     views, prior, sync = sphere_scene
     options = SamplerOptions(steps=6, seed=4, latent_texture_size=96, sync_end=sync_end, background=background)
     full = prior.schedule(6)
-    whole = sample_synced_latents(views, _ScheduleSlice(full, 0, 6), options, texture_sync=sync)
+    whole = sample_synced_latents(views, ScheduleSlice(full, 0, 6), options, texture_sync=sync)
     first = sample_synced_latents(
-        views, _ScheduleSlice(full, 0, 4), options, texture_sync=sync, segment=Segment(range(4))
+        views, ScheduleSlice(full, 0, 4), options, texture_sync=sync, segment=Segment(range(4))
     )
     second = sample_synced_latents(
-        views, _ScheduleSlice(full, 4, 6), options, texture_sync=sync, segment=Segment(range(4, 6), first.state)
+        views, ScheduleSlice(full, 4, 6), options, texture_sync=sync, segment=Segment(range(4, 6), first.state)
     )
     assert first.segment_end == 4 and (first.state.texture is not None) == (sync_end == 1.0)
     assert torch.equal(second.latents, whole.latents) and torch.equal(second.textures, whole.textures)

@@ -13,6 +13,13 @@ The ablations replace step 5 (see SamplerOptions). After sync_end, and for "inde
 view's latents take the same step from their own x0. Initial noise is Gaussian in UV with the
 schedule's initial scale, rendered into the views; the background noise is drawn separately.
 Everything random comes from one generator seeded with options.seed.
+
+Device: a run's per-step work (render, model call, aggregate, blend, step, the probes of the
+statistics) runs on one torch device: the host's (host_hooks.torch_device()), or inside ComfyUI's
+sampling the latent's. The texture sync is built on the CPU (its texel map comes from open3d's ray
+casts) and moved there once per run. The generator is a CPU one, as ComfyUI's noise is: every device
+gets the same noise, drawn on the CPU and copied over, so a device run differs from the CPU run only
+by rounding. SyncedLatents stay on the run's device; a SyncResult, a node output, is on the CPU.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from ..memory_guard import check_memory
 from ..uv import TexelLayout
 from ..views import Views
 from .background import noised_solid_background, shared_background_mix, shared_background_x0, solid_colour_latents
+from .device_copies import with_tensors_on
 from .reference_uv import blend_with_reference, combine_reference, reference_shares
 from .sampler_options import SamplerOptions
 from .texture_sync import TextureSync, build_texture_sync
@@ -87,7 +95,8 @@ class Segment:
 
 @dataclass(frozen=True, eq=False)
 class SyncedLatents:
-    """What the synced sampling loop gives, before decoding."""
+    """What the synced sampling loop gives, before decoding: the latents, textures and state on the
+    run's device, the texture sync as it was handed in or built (on the CPU)."""
 
     state: SamplerState  # the last step's, for a later segment
     segment_end: int  # the run step a later segment starts at
@@ -103,13 +112,18 @@ class SyncedLatents:
 
 @dataclass(frozen=True, eq=False)
 class SyncResult(SyncedLatents):
-    """The TEX4D_SYNC_RESULT socket: the synced latents and the decoded views."""
+    """The TEX4D_SYNC_RESULT socket: the synced latents and the decoded views, all on the CPU."""
 
     images: torch.Tensor  # (V * K, H, W, 3) decoded views, view-major (index = view * K + keyframe)
 
 
 def with_images(synced: SyncedLatents, images: torch.Tensor) -> SyncResult:
-    return SyncResult(**{field.name: getattr(synced, field.name) for field in fields(SyncedLatents)}, images=images)
+    """The node output of a run: on the CPU like every node output, since ComfyUI caches outputs and a
+    cached one should hold no device memory."""
+    cpu = torch.device("cpu")
+    values = {field.name: getattr(synced, field.name) for field in fields(SyncedLatents)}
+    values.update(state=with_tensors_on(synced.state, cpu), texture_sync=synced.texture_sync.to(cpu))
+    return with_tensors_on(SyncResult(**values, images=images), cpu)
 
 
 # Called after every step with (step index, x0 of the views, latents of the next state), both (V, Kl, C, h, w).
@@ -168,10 +182,12 @@ def sample_synced_latents(
     texture_sync: TextureSync | None = None,
     on_step: StepHook | None = None,
     segment: Segment | None = None,
+    device: torch.device | None = None,
 ) -> SyncedLatents:
-    """Algorithm 1 up to the final latents. Progress (with previews) goes to the host unless `on_step`
-    takes it over (ComfyUI's own sampler callback does). `segment` runs only some of the run's steps
-    (a model that hands over to another: Wan 2.2's two experts), going on from an earlier segment's state."""
+    """Algorithm 1 up to the final latents, on `device` (None: the host's torch device). Progress (with
+    previews) goes to the host unless `on_step` takes it over (ComfyUI's own sampler callback does).
+    `segment` runs only some of the run's steps (a model that hands over to another: Wan 2.2's two
+    experts), going on from an earlier segment's state (on any device)."""
     check_views_fit_denoiser(views, denoiser)
     sync = texture_sync or prepare_texture_sync(views, denoiser, options.latent_texture_size, options.x0_gather)
     if sync.texel_map.layout.texture_size != options.latent_texture_size or sync.gather_mode != options.x0_gather:
@@ -180,6 +196,8 @@ def sample_synced_latents(
     steps = segment.steps
     if steps.start < 0 or steps.stop > options.steps or len(steps) < 1:
         raise ValueError(f"steps {steps} are not a part of a {options.steps}-step run")
+    device = host_hooks.torch_device() if device is None else torch.device(device)
+    operators = sync.to(device)
     conditioning = denoiser.condition(views, prompt, negative_prompt, first_frame)
     schedule = denoiser.schedule(len(steps))  # its states are this segment's: state i is run step steps[i]
     synced_steps, alphas = options.synced_steps, options.alphas().tolist()
@@ -187,24 +205,26 @@ def sample_synced_latents(
     keyframes = sync.texel_map.keyframe_positions
     mask = views.latent.mask[:, keyframes]  # (V, Kl, h, w)
     shape = (mask.shape[0], mask.shape[1], denoiser.latent_channels, mask.shape[2], mask.shape[3])
-    background = _Background(options.background, denoiser, schedule, shape, mask, generator)
+    background = _Background(options.background, denoiser, schedule, shape, mask.to(device), generator)
 
     if segment.resume is not None:
-        latents, texture = segment.resume.latents, segment.resume.texture
-        background.state = segment.resume.background
-        generator.set_state(segment.resume.generator)
+        resume = segment.resume
+        latents = resume.latents.to(device)
+        texture = None if resume.texture is None else resume.texture.to(device)
+        background.state = None if resume.background is None else resume.background.to(device)
+        generator.set_state(resume.generator)
     else:
         scale = denoiser.initial_noise_scale(schedule)
         texture = None
         if synced_steps == 0:
-            latents = scale * torch.randn(shape, generator=generator)
+            latents = (scale * torch.randn(shape, generator=generator)).to(device)
         else:
-            texture = scale * torch.randn(sync.num_rows, shape[2], generator=generator)
-            latents = sync.render(texture, background.initial(scale))
-    probes = _noise_probes(mask, shape, options.seed)
-    probe_latents = torch.empty(len(steps), probes[0].numel())
+            texture = (scale * torch.randn(sync.num_rows, shape[2], generator=generator)).to(device)
+            latents = operators.render(texture, background.initial(scale))
+    probes = tuple(index.to(device) for index in _noise_probes(mask, shape, options.seed))
+    probe_latents = torch.empty(len(steps), probes[0].numel(), device=device)
     probe_x0 = torch.empty_like(probe_latents)
-    shares = reference_shares(sync.covered, options.blend_weight)
+    shares = reference_shares(operators.covered, options.blend_weight)
 
     with _step_reporting(on_step, len(steps), denoiser) as report:
         for i, run_step in enumerate(steps):
@@ -215,8 +235,8 @@ def sample_synced_latents(
             probe_x0[i] = x0[probes]
             if run_step < synced_steps:
                 assert texture is not None  # drawn above or carried over, as synced steps come first
-                texture = _step_texture(options, sync, shares, texture, latents, x0, alphas[run_step], levels)
-                latents = sync.render(texture, background.step(x0, i, levels))
+                texture = _step_texture(options, operators, shares, texture, latents, x0, alphas[run_step], levels)
+                latents = operators.render(texture, background.step(x0, i, levels))
             else:
                 latents = uv_step(latents, x0, *levels)
             report(i, x0, latents)
@@ -225,14 +245,16 @@ def sample_synced_latents(
         assert texture is not None  # every step of this segment stepped the texture
         final_rows = texture
     else:
-        final_rows = sync.aggregate(latents, alphas[steps[-1]])
+        final_rows = operators.aggregate(latents, alphas[steps[-1]])
     statistics = SyncStatistics(
         overlap=sync.texel_map.overlap(),
         coverage=sync.coverage(),
         rows_read_by_several_views=sync.rows_read_by_several_views(),
         shared_pixel_fraction=sync.shared_pixel_fraction(),
-        fed_noise=_relative_variances(probe_latents, probe_x0, schedule),
-        x0_drift=_relative_variances(0, probe_x0 - latents[probes] / schedule.coefficients(len(steps))[0], schedule),
+        fed_noise=_relative_variances(probe_latents.cpu(), probe_x0.cpu(), schedule),
+        x0_drift=_relative_variances(
+            0, (probe_x0 - latents[probes] / schedule.coefficients(len(steps))[0]).cpu(), schedule
+        ),
     )
     return SyncedLatents(
         state=SamplerState(
@@ -240,7 +262,7 @@ def sample_synced_latents(
         ),
         segment_end=steps.stop,
         latents=latents.contiguous(),
-        textures=sync.to_dense(final_rows, combine_reference(final_rows, sync.first_rows)),
+        textures=operators.to_dense(final_rows, combine_reference(final_rows, operators.first_rows)),
         layout=sync.layout,
         latent_keyframes=keyframes,
         texture_sync=sync,
@@ -293,7 +315,8 @@ def _step_texture(
 
 
 class _Background:
-    """The background latents of a run, channel-last as TextureSync.render takes them."""
+    """The background latents of a run, channel-last as TextureSync.render takes them, on the device of
+    the foreground `mask`."""
 
     def __init__(
         self,
@@ -305,14 +328,14 @@ class _Background:
         generator: torch.Generator,
     ):
         self.mode, self.denoiser, self.schedule, self.generator = mode, denoiser, schedule, generator
-        self.num_views = shape[0]
+        self.num_views, self.device = shape[0], mask.device
         self.shape = (shape[1], shape[3], shape[4], shape[2])  # (Kl, h, w, C)
         self.mix = shared_background_mix(mask) if mode == "learned" else None
         self.state = None
 
     def initial(self, scale: float) -> torch.Tensor:
         if self.mode == "learned":
-            self.state = scale * torch.randn(self.shape, generator=self.generator)
+            self.state = (scale * torch.randn(self.shape, generator=self.generator)).to(self.device)
             return self.state
         return self._solid(0)
 
@@ -327,6 +350,8 @@ class _Background:
     def _solid(self, state: int) -> torch.Tensor:
         colours = solid_colour_latents(self.denoiser, self.mode, self.num_views, self.generator)
         noise = torch.randn(self.shape, generator=self.generator)
+        # drawn on the CPU every step, copied without blocking (a blocking copy waits for the GPU's queue)
+        colours, noise = (tensor.to(self.device, non_blocking=True) for tensor in (colours, noise))
         return noised_solid_background(colours, noise, *self.schedule.coefficients(state))
 
 
@@ -384,7 +409,7 @@ def _preview(denoiser: Denoiser, x0: torch.Tensor) -> torch.Tensor:
 def decode_views(denoiser: Denoiser, latents: torch.Tensor, num_keyframes: int, image_size: int) -> torch.Tensor:
     """(V, Kl, C, h, w) -> IMAGE (V * K, H, W, 3), decoded in chunks of views."""
     num_views = latents.shape[0]
-    images = torch.empty(num_views, num_keyframes, image_size, image_size, 3)
+    images = torch.empty(num_views, num_keyframes, image_size, image_size, 3)  # IMAGE: CPU float32, wherever decoded
     chunk = max(1, int(denoiser.max_views_per_call))
     for start in range(0, num_views, chunk):
         host_hooks.check_interrupted()
