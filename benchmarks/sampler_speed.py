@@ -1,6 +1,6 @@
 """Per-step overhead of the synced sampler (everything but the model call) and its one-time set-up.
 
-    python benchmarks/sampler_speed.py [--steps 12] [--quick] [--threads 1]
+    python benchmarks/sampler_speed.py [--steps 12] [--quick] [--threads 1] [--device cuda]
 
 A trivial denoiser (x0 = latents / 2, timed and subtracted) stands in for the model. Step times
 come from the progress hook, which the sampler calls once at the end of every step; the table
@@ -8,6 +8,10 @@ shows medians over the steps, wall clock and process CPU time (on a shared machi
 the steadier of the two). The scene is the waving-figure demo (benchmarks/sampler_scene.py).
 Base: 7 views x 24 keyframes, 96x96 latents, 1024 latent texture, 4 channels; Wan's latent (16
 channels, 4 keyframes per latent frame: 7 latent frames); then one factor varied at a time.
+With --device (e.g. cuda) every row runs on the CPU and then on that device, which the host hands
+the sampler as host_hooks.torch_device() (the texture sync is built once, on the CPU, and moved at
+the start of each run); the device's step times are wall clock with the device synchronised at
+every step's end, and the last column is the CPU's wall time over the device's.
 """
 
 from __future__ import annotations
@@ -67,29 +71,40 @@ class HalvingDenoiser(Denoiser):
 
 
 class StepClock(LibraryHost):
-    """Records wall and CPU time at every progress update, and the model time spent until then."""
+    """Records wall and CPU time at every progress update, and the model time spent until then; runs
+    the sampler on `device`."""
 
-    def __init__(self, denoiser: HalvingDenoiser):
+    def __init__(self, denoiser: HalvingDenoiser, device: torch.device):
         super().__init__(Path.cwd())
-        self.denoiser = denoiser
+        self.denoiser, self.device = denoiser, device
         self.marks: list[tuple[float, float, float]] = []
+
+    def torch_device(self) -> torch.device:
+        return self.device
+
+    def mark(self) -> tuple[float, float, float]:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)  # the step's kernels have run, not only been queued
+        return time.perf_counter(), time.process_time(), self.denoiser.model_seconds
 
     def progress(self, total, label):
         clock = self
 
         class Sink:
             def update(self, value, preview=None):
-                clock.marks.append((time.perf_counter(), time.process_time(), clock.denoiser.model_seconds))
+                clock.marks.append(clock.mark())
 
         if label.startswith("Tex4D synced"):
-            self.marks = [(time.perf_counter(), time.process_time(), self.denoiser.model_seconds)]
+            self.marks = [self.mark()]
             return Sink()
         return super().progress(total, label)
 
 
-def per_step_ms(views, sync, options: SamplerOptions, channels: int, compression: int) -> tuple[float, float]:
+def per_step_ms(
+    views, sync, options: SamplerOptions, channels: int, compression: int, device: torch.device
+) -> tuple[float, float]:
     denoiser = HalvingDenoiser(channels, views.num_views, compression)
-    clock = StepClock(denoiser)
+    clock = StepClock(denoiser, device)
     with use_host(clock):
         sample_synced_latents(views, denoiser, options, texture_sync=sync)
     walls, cpus = [], []
@@ -99,8 +114,19 @@ def per_step_ms(views, sync, options: SamplerOptions, channels: int, compression
     return 1000 * statistics.median(walls), 1000 * statistics.median(cpus)
 
 
-def measure(num_views, num_keyframes, latent, texture, steps, channels=4, compression=1, variants=(("tex4d", {}),)):
-    """compression: keyframes per latent frame (Wan's VAE: 4, so 24 keyframes make 7 latent frames)."""
+def measure(
+    num_views,
+    num_keyframes,
+    latent,
+    texture,
+    steps,
+    device: torch.device,
+    channels=4,
+    compression=1,
+    variants=(("tex4d", {}),),
+):
+    """compression: keyframes per latent frame (Wan's VAE: 4, so 24 keyframes make 7 latent frames).
+    A `device` other than the CPU runs every variant on it too, after the CPU."""
     views = demo_views(num_views, num_keyframes, latent, 1)
     start = time.perf_counter()
     sync = prepare_texture_sync(views, HalvingDenoiser(channels, num_views, compression), texture)
@@ -108,10 +134,14 @@ def measure(num_views, num_keyframes, latent, texture, steps, channels=4, compre
     latent_frames = sync.texel_map.num_keyframes
     for label, changes in variants:
         options = SamplerOptions(steps=steps, latent_texture_size=texture, **changes)
-        wall, cpu = per_step_ms(views, sync, options, channels, compression)
+        wall, cpu = per_step_ms(views, sync, options, channels, compression, torch.device("cpu"))
+        on_device = ""
+        if device.type != "cpu":
+            device_wall, _ = per_step_ms(views, sync, options, channels, compression, device)
+            on_device = f" {device_wall:.2f} | {wall / device_wall:.1f}x |"
         print(
             f"| {num_views} | {num_keyframes} | {latent_frames} x {channels} | {latent} | {texture} | {label} "
-            f"| {sync.num_rows} | {setup:.1f} | {wall:.1f} | {cpu:.1f} |",
+            f"| {sync.num_rows} | {setup:.1f} | {wall:.1f} | {cpu:.1f} |{on_device}",
             flush=True,
         )
 
@@ -121,15 +151,26 @@ def main():
     parser.add_argument("--steps", type=int, default=12)
     parser.add_argument("--quick", action="store_true", help="only the base shape")
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (default: torch's own choice)")
+    parser.add_argument(
+        "--device", default="cpu", help="also run every row on this torch device, e.g. cuda (default: the CPU only)"
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        parser.error(f"--device {args.device}: this torch has no CUDA device")
     print(f"torch threads: {torch.get_num_threads()}")
+    on_device = ""
+    if device.type != "cpu":
+        name = torch.cuda.get_device_name(device) if device.type == "cuda" else str(device)
+        print(f"device: {device} ({name})")
+        on_device = f" step ms on {device} (wall) | CPU / {device} |"
     print(
         "| views | keyframes | latent frames x C | latent | texture | method | texture rows | set-up s "
-        "| step ms (wall) | step ms (CPU) |"
+        f"| step ms (wall) | step ms (CPU) |{on_device}"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if on_device else ""))
     base_variants = (
         ("tex4d", {}),
         ("tex4d, blend on noisy", {"blend_on": "noisy"}),
@@ -139,17 +180,17 @@ def main():
         ("ablation_z_prev", {"method": "ablation_z_prev"}),
         ("independent", {"method": "independent"}),
     )
-    measure(7, 24, 96, 1024, args.steps, variants=base_variants)
-    measure(7, 24, 96, 1024, args.steps, channels=16, compression=4)  # Wan's latent
+    measure(7, 24, 96, 1024, args.steps, device, variants=base_variants)
+    measure(7, 24, 96, 1024, args.steps, device, channels=16, compression=4)  # Wan's latent
     if args.quick:
         return
     for views in (1, 3):
-        measure(views, 24, 96, 1024, args.steps)
+        measure(views, 24, 96, 1024, args.steps, device)
     for keyframes in (6, 12):
-        measure(7, keyframes, 96, 1024, args.steps)
+        measure(7, keyframes, 96, 1024, args.steps, device)
     for texture in (512, 2048):
-        measure(7, 24, 96, texture, args.steps)
-    measure(7, 24, 64, 1024, args.steps)
+        measure(7, 24, 96, texture, args.steps, device)
+    measure(7, 24, 64, 1024, args.steps, device)
 
 
 if __name__ == "__main__":
