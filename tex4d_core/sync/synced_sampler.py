@@ -163,7 +163,7 @@ def sample_synced(
     """The whole run: synced sampling, then every view decoded."""
     size = views.rgb.image_size
     check_memory(
-        views.num_views * views.num_keyframes * size * size * 3 * 4,
+        views.num_views * views.num_keyframes * size * size * 3 * host_hooks.intermediate_dtype().itemsize,
         f"{views.num_views} views x {views.num_keyframes} keyframes decoded at {size}x{size}",
         "views",
         "Lower RenderDepthViews' resolution or raise its keyframe_interval",
@@ -407,9 +407,10 @@ def _preview(denoiser: Denoiser, x0: torch.Tensor) -> torch.Tensor:
 
 
 def decode_views(denoiser: Denoiser, latents: torch.Tensor, num_keyframes: int, image_size: int) -> torch.Tensor:
-    """(V, Kl, C, h, w) -> IMAGE (V * K, H, W, 3), decoded in chunks of views."""
+    """(V, Kl, C, h, w) -> IMAGE (V * K, H, W, 3), decoded in chunks of views; on the CPU wherever decoded,
+    in the host's intermediate dtype (float32, or float16 with fp16 intermediates)."""
     num_views = latents.shape[0]
-    images = torch.empty(num_views, num_keyframes, image_size, image_size, 3)  # IMAGE: CPU float32, wherever decoded
+    images = torch.empty(num_views, num_keyframes, image_size, image_size, 3, dtype=host_hooks.intermediate_dtype())
     chunk = max(1, int(denoiser.max_views_per_call))
     for start in range(0, num_views, chunk):
         host_hooks.check_interrupted()
