@@ -1,6 +1,9 @@
 """Time and peak memory of the example workflow at the paper's shape (72 frames, keyframe interval
 3, 7 views, 50 steps, latent texture 1024, RGB texture 1536) on the built-in demo mesh and the
 analytic prior: each node's seconds and the peak resident memory while it ran, and the totals.
+The model's own time is measured apart: the seconds spent inside the denoiser's forward passes
+(predict_x0) and its decoder (decode), timed by wrapping the pack's Denoiser classes in the worker
+(the pack's code is unchanged); "non-model" is the total without them.
 
 --baseline CHECKOUT runs the same workflow from that checkout first (e.g. a git worktree of the
 commit before a change), then this one, each in a fresh process, and prints both side by side
@@ -12,6 +15,8 @@ with the ratios; the load average is printed before and after (the machine may b
 from __future__ import annotations
 
 import argparse
+import functools
+import importlib
 import json
 import os
 import subprocess
@@ -30,6 +35,7 @@ OVERRIDES = {
     "7.texture_size": 1536,
 }
 RSS_SAMPLE_SECONDS = 0.02
+MODEL_METHODS = ("predict_x0", "decode")  # the video model's network passes: its denoiser and its VAE decoder
 
 
 class PeakMemory:
@@ -61,11 +67,47 @@ def example_file(checkout: Path) -> Path:
     raise SystemExit(f"{checkout} has no example workflow")
 
 
+def _subclasses(cls: type) -> list[type]:
+    return [sub for direct in cls.__subclasses__() for sub in (direct, *_subclasses(direct))]
+
+
+def time_model_calls(module_name: str) -> dict[str, float]:
+    """Wraps MODEL_METHODS of every Denoiser class of the loaded pack `module_name` so that each call
+    adds its seconds to the returned dict (keyed by method name); calls nested in another timed call
+    count once."""
+    importlib.import_module(module_name + ".tex4d_core.backends")  # defines the backends' Denoiser classes
+    denoiser = importlib.import_module(module_name + ".tex4d_core.backends.denoiser").Denoiser
+    seconds = dict.fromkeys(MODEL_METHODS, 0.0)
+    depth = [0]
+
+    def timed(name: str, method):
+        @functools.wraps(method)
+        def call(*args, **kwargs):
+            depth[0] += 1
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+                if depth[0] == 0:
+                    seconds[name] += time.perf_counter() - start
+
+        return call
+
+    for cls in _subclasses(denoiser):
+        for name in MODEL_METHODS:
+            if name in cls.__dict__:
+                setattr(cls, name, timed(name, cls.__dict__[name]))
+    return seconds
+
+
 def run_here(checkout: Path, resolution: int) -> dict:
-    """Runs `checkout`'s example workflow with its own code: node -> [seconds, peak bytes], and the totals."""
-    from tex4d_host import run_workflow
+    """Runs `checkout`'s example workflow with its own code: node -> [seconds, peak bytes], the totals,
+    and the seconds inside the model's own calls."""
+    from tex4d_host import load_pack, run_workflow
     from tex4d_host.progress_display import ConsoleProgress
 
+    model_seconds = time_model_calls(load_pack(checkout).module_name)
     memory = PeakMemory()
     stages: dict[str, list[float]] = {}
 
@@ -88,9 +130,13 @@ def run_here(checkout: Path, resolution: int) -> dict:
             console=Recorder(),
         )
         seconds = time.perf_counter() - start
+    peak = max(peak for _, peak in stages.values())
+    model = sum(model_seconds.values())
     return {
         "stages": stages,
-        "total": [seconds, max(peak for _, peak in stages.values())],
+        "model": {name: [value, None] for name, value in model_seconds.items()},
+        "non-model": [seconds - model, None],
+        "total": [seconds, peak],
         "files": len(result.files_written),
     }
 
@@ -111,14 +157,31 @@ def print_table(runs: dict[str, dict]) -> None:
     stages = list(dict.fromkeys(stage for run in runs.values() for stage in run["stages"]))
     header = f"{'stage':<36}" + "".join(f"{name + ' s':>14}{name + ' GiB':>14}" for name in names)
     print(header + ("    time ratio" if len(names) == 2 else ""))
-    for stage in [*stages, "total"]:
-        figures = [run["stages"].get(stage) if stage != "total" else run["total"] for run in runs.values()]
-        row = f"{stage:<36}" + "".join(
-            f"{figure[0]:>14.2f}{figure[1] / 2**30:>14.2f}" if figure else f"{'-':>14}{'-':>14}" for figure in figures
-        )
+    model_rows = [f"  inside the model: {name}" for name in MODEL_METHODS]
+    for stage in [*stages, "total", *model_rows, "non-model (total - model calls)"]:
+        figures = [_figure(run, stage) for run in runs.values()]
+        row = f"{stage:<36}" + "".join(_cells(figure) for figure in figures)
         if len(names) == 2 and all(figures) and figures[1][0] > 0:
             row += f"{figures[0][0] / figures[1][0]:>13.1f}x"
         print(row)
+
+
+def _cells(figure: list | None) -> str:
+    """A run's seconds and GiB in a row ('-' for what the run lacks or the row does not measure)."""
+    seconds = f"{figure[0]:>14.2f}" if figure else f"{'-':>14}"
+    memory = f"{figure[1] / 2**30:>14.2f}" if figure and figure[1] is not None else f"{'-':>14}"
+    return seconds + memory
+
+
+def _figure(run: dict, stage: str) -> list[float] | None:
+    """[seconds, peak bytes] of a table row: a node, the total, a model method or the non-model time."""
+    if stage in run["stages"]:
+        return run["stages"][stage]
+    if stage == "total":
+        return run["total"]
+    if stage.startswith("non-model"):
+        return run["non-model"]
+    return run["model"][stage.rsplit(" ", 1)[-1]]
 
 
 def main() -> None:
