@@ -74,7 +74,7 @@ def stage_of(name: str) -> str | None:
 
 def test_core_is_a_few_stage_packages():
     root_modules = sorted(p.name for p in CORE.glob("*.py"))
-    assert len(root_modules) <= 4, root_modules
+    assert len(root_modules) <= 5, root_modules
     packages = sorted(p.name for p in CORE.iterdir() if (p / "__init__.py").is_file())
     assert packages == sorted(STAGES)
     for stage in STAGES:
@@ -131,9 +131,8 @@ def test_no_import_cycle_in_core():
 
 
 def test_nodes_use_only_the_faces():
-    allowed = {"tex4d_core", "tex4d_core.errors", "tex4d_core.host_hooks", "tex4d_core.memory_guard"} | {
-        f"tex4d_core.{s}" for s in STAGES
-    }
+    root_modules = {"tex4d_core.errors", "tex4d_core.host_hooks", "tex4d_core.memory_guard", "tex4d_core.torch_threads"}
+    allowed = {"tex4d_core", *root_modules} | {f"tex4d_core.{s}" for s in STAGES}
     wrong = []
     for path in sorted((REPO_ROOT / "nodes").glob("*.py")):
         for target in imported_modules(path):

@@ -8,7 +8,6 @@ One scene is built per keyframe and all views' rays are cast through it at once.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -17,6 +16,7 @@ import torch
 
 from .. import host_hooks
 from ..mesh import MeshSequence, vertex_normals
+from ..torch_threads import one_torch_thread
 from .cameras import CameraRig
 from .rendered_views import GBuffer
 
@@ -37,19 +37,6 @@ def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, 
     per_pixel = FULL_BYTES_PER_PIXEL + (UV_BYTES_PER_PIXEL if with_uv else 0) if full else LEAN_BYTES_PER_PIXEL
     transient = CAST_BYTES_PER_PIXEL + (SURFACE_BYTES_PER_PIXEL if full else 0)
     return num_views * image_size * image_size * (num_keyframes * per_pixel + transient)
-
-
-@contextlib.contextmanager
-def _one_torch_thread() -> Iterator[None]:
-    """Torch's idle OpenMP workers spin for a while after each parallel op and compete with the
-    ray caster's own threads (several times slower on 2 cores); the per-keyframe torch work here is
-    small gathers that need no threads."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 def raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor | np.ndarray):
@@ -182,7 +169,8 @@ def render_gbuffers(
     used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
     used_vertices[faces.reshape(-1)] = True
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
-    with host_hooks.progress(num_keyframes, "G-buffers") as progress, _one_torch_thread():
+    # one torch thread: the per-keyframe torch work is small gathers beside the ray caster's own threads
+    with host_hooks.progress(num_keyframes, "G-buffers") as progress, one_torch_thread():
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
