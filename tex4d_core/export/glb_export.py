@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..torch_threads import one_torch_thread
 from .export_geometry import unit_normals
 from .gltf_builder import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GltfBuilder
 
@@ -148,14 +149,15 @@ def animated_mesh_glb(
 
     target_frames = morph_target_frames(num_frames, max_morph_targets)
     targets = []
-    for frame in target_frames:
-        positions = frame_positions[frame].float()
-        target = {"POSITION": builder.add_accessor((positions - base).numpy(), ARRAY_BUFFER, bounds=True)}
-        if base_normals is not None:  # i.e. morph_normals
-            target["NORMAL"] = builder.add_accessor(
-                (unit_normals(positions, faces) - base_normals).numpy(), ARRAY_BUFFER
-            )
-        targets.append(target)
+    with one_torch_thread():  # a frame's normals are small ops
+        for frame in target_frames:
+            positions = frame_positions[frame].float()
+            target = {"POSITION": builder.add_accessor((positions - base).numpy(), ARRAY_BUFFER, bounds=True)}
+            if base_normals is not None:  # i.e. morph_normals
+                target["NORMAL"] = builder.add_accessor(
+                    (unit_normals(positions, faces) - base_normals).numpy(), ARRAY_BUFFER
+                )
+            targets.append(target)
     target_names = [f"frame_{frame + 1:04d}" for frame in target_frames]
 
     # Weights: one-hot at each target's time, the last held until the end of its frame.

@@ -15,11 +15,14 @@ PNG_COMPRESS_LEVEL = 4
 IMAGE_FORMATS = {"png": ("PNG", "image/png"), "jpeg": ("JPEG", "image/jpeg")}
 
 
-def to_uint8(image: torch.Tensor) -> np.ndarray:
-    """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded."""
+def to_uint8(image: torch.Tensor, overwrite: bool = False) -> np.ndarray:
+    """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded. overwrite=True scales `image` itself in
+    place, saving a frame-sized copy: for a temporary of the caller's own."""
     if image.dim() != 3 or image.shape[-1] != 3:
         raise ValueError(f"expected an (H, W, 3) image, got {tuple(image.shape)}")
-    return (image.detach().float().clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+    scaled = image.detach().float()
+    scaled = scaled.clamp_(0, 1) if overwrite else scaled.clamp(0, 1)  # the steps after it work in place
+    return scaled.mul_(255).round_().to(torch.uint8).cpu().numpy()
 
 
 def _pil_image(image: torch.Tensor):

@@ -119,7 +119,8 @@ def save_texture_sequence(
     def fill(folder: Path) -> None:
         with host_hooks.progress(textures.num_frames + 1, "Saving texture sequence") as progress:
             write_png_sequence(
-                ((folder / texture_file_name(frame), texture) for frame, texture in enumerate(textures.frames())),
+                [folder / texture_file_name(frame) for frame in range(textures.num_frames)],
+                textures.frame,
                 int(png_compression),
                 metadata,
                 progress.update,

@@ -1,0 +1,28 @@
+import numpy as np
+import torch
+
+from tex4d_core.export.image_files import to_uint8
+
+
+def _image() -> torch.Tensor:
+    """Values outside 0..1 (clamped), exact halves of an 8-bit step (rounded to even) and noise."""
+    image = torch.rand(9, 11, 3, generator=torch.Generator().manual_seed(0)) * 1.4 - 0.2
+    image[0, :4, 0] = torch.tensor([0.5, 1.5, 2.5, 254.5]) / 255
+    return image
+
+
+def test_to_uint8_rounds_and_clamps_without_touching_its_input():
+    image = _image()
+    before = image.clone()
+    pixels = to_uint8(image)
+    assert pixels.dtype == np.uint8 and pixels.shape == (9, 11, 3)
+    np.testing.assert_array_equal(pixels, np.rint(np.clip(before.numpy(), 0, 1) * 255).astype(np.uint8))
+    assert pixels[0, :4, 0].tolist() == [0, 2, 2, 254]  # halves go to the even neighbour
+    assert torch.equal(image, before)
+
+
+def test_overwriting_conversion_gives_the_same_pixels():
+    image = _image()
+    expected = to_uint8(image)
+    np.testing.assert_array_equal(to_uint8(image, overwrite=True), expected)
+    assert not torch.equal(image, _image())  # it did scale the caller's temporary in place
