@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from ..tex4d_core import host_hooks
 from ..tex4d_core.export import save_animated_webp
 from ..tex4d_core.texture import TextureSequence, beside_coverage
+from ..tex4d_core.torch_threads import one_torch_thread
 
 PREVIEW_SIDE = 192
 MAX_PREVIEW_FRAMES = 36
@@ -29,27 +30,44 @@ def file_entry(path: Path, root: Path, folder_type: str) -> dict:
     return {"filename": relative.name, "subfolder": "" if subfolder == "." else subfolder, "type": folder_type}
 
 
-def _preview_sized(image: torch.Tensor) -> torch.Tensor:
-    """(H, W, 3) scaled to PREVIEW_SIDE pixels high: area-averaged down, or nearest up (texels stay crisp)."""
-    height, width = image.shape[:2]
+def _preview_sized(images: torch.Tensor) -> torch.Tensor:
+    """(..., H, W, 3) scaled to PREVIEW_SIDE pixels high: area-averaged down, or nearest up (texels stay crisp)."""
+    height, width = images.shape[-3:-1]
     if height == PREVIEW_SIDE:
-        return image
+        return images
     size = (PREVIEW_SIDE, max(1, round(width * PREVIEW_SIDE / height)))
     mode = "area" if height > PREVIEW_SIDE else "nearest-exact"
-    return F.interpolate(image.permute(2, 0, 1)[None].float(), size=size, mode=mode)[0].permute(1, 2, 0)
+    batch = images.reshape(-1, height, width, 3).permute(0, 3, 1, 2).float()
+    return F.interpolate(batch, size=size, mode=mode).permute(0, 2, 3, 1).reshape(*images.shape[:-3], *size, 3)
 
 
 def animated_preview(frames: list[torch.Tensor], fps: float) -> dict:
     """The UI entries of an animated preview of (H, W, 3) frames written to the temp folder."""
     root = host_hooks.temp_directory()
-    path = save_animated_webp(root, PREVIEW_PREFIX, torch.stack([_preview_sized(frame) for frame in frames]), fps)
+    with one_torch_thread():  # frame-sized ops one after another
+        small = torch.stack([_preview_sized(frame) for frame in frames])
+        path = save_animated_webp(root, PREVIEW_PREFIX, small, fps)
     return {"images": [file_entry(path, root, "temp")], "animated": (True,)}
+
+
+def texture_sequence_preview_frames(sequence: TextureSequence) -> tuple[list[torch.Tensor], int]:
+    """The preview's frames, PREVIEW_SIDE high, and the stride between them (every stride-th frame). They are
+    blended from keyframes scaled down first: scaling is linear, so that is each frame scaled down (to
+    rounding; an extrapolated frame is clamped after scaling, not before) without making the large frames."""
+    stride = math.ceil(sequence.num_frames / MAX_PREVIEW_FRAMES)
+    with one_torch_thread():
+        small = TextureSequence(
+            _preview_sized(sequence.keyframe_textures).contiguous(),
+            sequence.keyframe_indices,
+            sequence.num_frames,
+            sequence.after_last,
+        )
+        return [small.frame(index) for index in range(0, small.num_frames, stride)], stride
 
 
 def texture_sequence_preview(sequence: TextureSequence, fps: float) -> dict:
     """The texture sequence playing at `fps` (every stride-th frame of long sequences)."""
-    stride = math.ceil(sequence.num_frames / MAX_PREVIEW_FRAMES)
-    frames = [sequence.frame(index) for index in range(0, sequence.num_frames, stride)]
+    frames, stride = texture_sequence_preview_frames(sequence)
     return animated_preview(frames, fps / stride)
 
 

@@ -172,6 +172,19 @@ def test_long_texture_sequences_are_thinned_and_shrunk_to_a_small_preview(temp_d
     assert size < 300_000  # noise, the hardest case to compress
 
 
+@pytest.mark.parametrize("after_last", ["hold", "extrapolate"])
+def test_the_texture_preview_shows_each_frame_scaled_down(after_last):
+    previews = importlib.import_module(f"{load_pack().module_name}.nodes.node_previews")
+    keys = 0.25 + 0.5 * torch.rand(3, 384, 384, 3, generator=torch.Generator().manual_seed(3))
+    # 9 frames after the last key: extrapolated, they stay inside 0..1 (clamping happens after scaling)
+    sequence = TextureSequence(keys, torch.tensor([0, 30, 60]), 70, after_last)
+    frames, stride = previews.texture_sequence_preview_frames(sequence)
+    assert stride == 2 and len(frames) == 35
+    for frame, small in zip(range(0, 70, stride), frames):
+        scaled = torch.nn.functional.interpolate(sequence.frame(frame).permute(2, 0, 1)[None], size=192, mode="area")
+        torch.testing.assert_close(small, scaled[0].permute(1, 2, 0), atol=1e-5, rtol=0)
+
+
 def test_interpolate_node_refuses_non_finite_textures(views):
     keys = torch.zeros(3, 8, 8, 3)
     keys[1, 0, 0, 0] = float("nan")
