@@ -135,8 +135,9 @@ class SaveTextureSequence(SavesFiles):
                         "default": SEQUENCE_PNG_COMPRESS_LEVEL,
                         "min": 0,
                         "max": 9,
-                        "tooltip": "zlib level of the texture PNGs: 1 writes fast, 9 makes the smallest files "
-                        "(slowly). Lossless at every level.",
+                        "tooltip": "zlib level of the texture PNGs: 0 stores them uncompressed, 1 writes fast "
+                        "(run-length matches), 2-9 are slower and make smaller files of noisy textures. Lossless at every "
+                        "level.",
                     },
                 ),
             },

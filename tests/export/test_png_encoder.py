@@ -1,4 +1,5 @@
 import io
+import zlib
 
 import numpy as np
 import pytest
@@ -23,10 +24,20 @@ def test_every_compression_level_decodes_to_the_same_pixels(level):
     np.testing.assert_array_equal(np.asarray(decoded), pixels)
 
 
-def test_higher_levels_make_smaller_files():
+def test_level_0_stores_and_levels_2_to_9_get_smaller():
     pixels = _pixels()
-    sizes = [len(encode_png(pixels, compress_level=level)) for level in (0, 1, 9)]
-    assert sizes[0] > sizes[1] >= sizes[2]
+    sizes = [len(encode_png(pixels, compress_level=level)) for level in range(10)]
+    assert sizes[0] > pixels.size and all(size < pixels.size for size in sizes[1:])
+    assert all(smaller <= larger for larger, smaller in zip(sizes[2:], sizes[3:]))
+
+
+def test_level_1_runs_zlibs_run_length_strategy(monkeypatch):
+    strategies = []
+    compressobj = zlib.compressobj
+    monkeypatch.setattr(zlib, "compressobj", lambda *args: strategies.append(args[4]) or compressobj(*args))
+    for level in (1, 2):
+        encode_png(_pixels(), compress_level=level)
+    assert strategies == [zlib.Z_RLE, zlib.Z_DEFAULT_STRATEGY]
 
 
 def test_text_entries_are_readable_latin1_or_not():

@@ -3,6 +3,11 @@
 Pillow tries all five PNG filters on every row, which costs more than zlib itself at low levels;
 one fixed filter encodes a 1536^2 texture ~2x faster for files within a few percent of Pillow's
 (benchmarks/export_benchmark.py). zlib and numpy release the GIL, so frames encode in parallel.
+
+Level 1 uses zlib's run-length strategy (Z_RLE: matches of the previous byte only), which after
+the Up filter finds what level 1's hash search finds and more, a little faster: 1536^2 textures,
+Tex4D's own 1.25 MB instead of 1.35 MB, CesiumMan's 0.72 MB instead of 0.89 MB (smaller than level
+9's 0.76 MB there). Levels 2-9 are zlib's with its default strategy.
 """
 
 from __future__ import annotations
@@ -29,9 +34,15 @@ def encode_png(pixels: np.ndarray, text: dict[str, str] | None = None, compress_
     np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # uint8 arithmetic wraps, as PNG's does
     chunks = [_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))]
     chunks += [_text_chunk(key, value) for key, value in (text or {}).items()]
-    chunks.append(_chunk(b"IDAT", zlib.compress(filtered.data, int(compress_level))))
+    chunks.append(_chunk(b"IDAT", _deflate(filtered.data, int(compress_level))))
     chunks.append(_chunk(b"IEND", b""))
     return _SIGNATURE + b"".join(chunks)
+
+
+def _deflate(data: memoryview, level: int) -> bytes:
+    strategy = zlib.Z_RLE if level == 1 else zlib.Z_DEFAULT_STRATEGY
+    compressor = zlib.compressobj(level, zlib.DEFLATED, zlib.MAX_WBITS, zlib.DEF_MEM_LEVEL, strategy)
+    return compressor.compress(data) + compressor.flush()
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:

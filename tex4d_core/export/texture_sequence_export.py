@@ -25,8 +25,8 @@ from .png_sequence_writer import write_png_sequence
 
 MESH_FORMATS = ("obj", "glb")
 ANIMATION_FILE = "animation.glb"
-# zlib level 1 writes CesiumMan's 1536^2 textures ~3x faster than level 4, for files ~10% larger
-# (benchmarks/export_benchmark.py); PNG stays lossless at every level.
+# Level 1 (run-length matches, png_encoder) compresses 1536^2 textures ~1.75x faster than level 4, for
+# files from 10% smaller (CesiumMan's texture) to 15% larger (Tex4D's noisier ones); lossless at every level.
 SEQUENCE_PNG_COMPRESS_LEVEL = 1
 
 
@@ -97,7 +97,8 @@ def save_texture_sequence(
     png_compression: int = SEQUENCE_PNG_COMPRESS_LEVEL,
 ) -> Path:
     """Writes the folder and returns its path. `max_morph_targets` 0 keys every frame;
-    `png_compression` is the zlib level of the texture PNGs (0-9: 0 fastest and largest)."""
+    `png_compression` is the zlib level of the texture PNGs (0 stores, 1 is fast run-length compression,
+    2-9 zlib's levels: slower, smaller on noisy textures; see png_encoder)."""
     if mesh_format not in MESH_FORMATS:
         raise Tex4DInputError("mesh_format", f"'{mesh_format}' is not one of {MESH_FORMATS}.", "Choose obj or glb.")
     if not 0 <= int(png_compression) <= 9:
