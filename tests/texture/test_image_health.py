@@ -20,6 +20,21 @@ def test_finite_images_pass_and_any_non_finite_value_is_counted():
     assert error.value.fix == "Likely cause: the decoder overflowed."
 
 
+def test_finite_values_whose_sum_overflows_pass():
+    huge = torch.full((1, 2, 2, 3), 3e38)  # finite, but their float32 sum is infinite
+    refuse_non_finite(huge, "images", "unused")
+    huge[0, 1, 1, 2] = float("nan")
+    with pytest.raises(Tex4DInputError, match="1 of its 12 values"):
+        refuse_non_finite(huge, "images", "unused")
+
+
+def test_one_colour_reads_every_pixel_when_a_sample_agrees():
+    images = torch.full((1, 250, 400, 3), 0.25)  # 100k pixels, more than are sampled first
+    assert one_colour(images) == (0.25, 0.25, 0.25)
+    images[0, 0, 1, 2] = 0.75  # the second pixel, between the sampled ones
+    assert one_colour(images) is None
+
+
 def test_one_colour_is_within_one_8_bit_step():
     flat = torch.full((3, 5, 5, 3), 0.5)
     assert one_colour(flat) == (0.5, 0.5, 0.5)

@@ -16,10 +16,15 @@ from ..errors import Tex4DInputError
 
 LOG = logging.getLogger(__name__)
 ONE_COLOUR_TOLERANCE = 1.0 / 255.0  # below one 8-bit step: the same colour once saved
+ONE_COLOUR_SAMPLE = 4096  # pixels looked at first
 
 
 def refuse_non_finite(images: torch.Tensor, input_name: str, likely_cause: str) -> None:
     """Tex4DInputError when any value of `images` is NaN or infinite."""
+    # A NaN or an infinity makes the sum NaN or infinite, so a finite sum clears the batch in one
+    # read without a mask the batch's size; a sum that overflowed is checked value by value.
+    if bool(torch.isfinite(images.sum())):
+        return
     finite = torch.isfinite(images)
     if bool(finite.all()):
         return
@@ -33,12 +38,15 @@ def refuse_non_finite(images: torch.Tensor, input_name: str, likely_cause: str) 
 
 def one_colour(images: torch.Tensor) -> tuple[float, ...] | None:
     """The colour of a batch (..., C) whose every pixel has it (within one 8-bit step), else None."""
-    pixels = images.detach().reshape(-1, images.shape[-1]).float()
+    pixels = images.detach().reshape(-1, images.shape[-1])
     if pixels.shape[0] == 0:
         return None
-    low, high = pixels.amin(0), pixels.amax(0)
-    if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
-        return None
+    # Colours that already differ in a sample of the pixels settle it without reading them all.
+    sample = pixels[:: max(1, pixels.shape[0] // ONE_COLOUR_SAMPLE)]
+    for candidates in (sample, pixels):
+        low, high = candidates.float().amin(0), candidates.float().amax(0)
+        if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
+            return None
     return tuple(round(float(v), 3) for v in (low + high) / 2)
 
 
