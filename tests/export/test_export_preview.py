@@ -2,9 +2,12 @@ import imageio
 import pytest
 import torch
 
+from tests.devices import DEVICES, DeviceHost
 from tests.export_test_data import QUADRANT_COLOURS, two_key_textures, waving_grid
-from tex4d_core.export.preview_render import preview_rig, render_preview, sample_texture
+from tex4d_core.export.preview_render import frame_colours, preview_rig, render_preview, sample_texture
 from tex4d_core.export.video_export import save_mp4
+from tex4d_core.host_hooks import use_host
+from tex4d_core.texture import TextureSequence
 
 SIZE = 64
 
@@ -22,6 +25,35 @@ def test_bilinear_lookup_hits_texel_centres_and_blends_between_them():
     torch.testing.assert_close(sampled[0], texture[0, 0])
     torch.testing.assert_close(sampled[1], texture[1, 1])
     torch.testing.assert_close(sampled[2], texture.reshape(-1, 3).mean(0))
+
+
+def _noise_keys(after_last: str) -> TextureSequence:
+    """Keyframes at frames 0, 3 and 6 of 10 in 0.1..0.9: extrapolated frames 8 and 9 leave 0..1 and are clamped."""
+    keys = 0.1 + 0.8 * torch.rand(3, 24, 24, 3, generator=torch.Generator().manual_seed(4))
+    return TextureSequence(keys, torch.tensor([0, 3, 6]), 10, after_last)
+
+
+@pytest.mark.parametrize("after_last", ["hold", "extrapolate"])
+def test_frame_colours_are_the_lookup_of_the_frames_own_texture(after_last):
+    textures = _noise_keys(after_last)
+    uv = torch.rand(500, 2, generator=torch.Generator().manual_seed(5))
+    for frame in range(textures.num_frames):  # keyframes, blends between them, held or clamped frames after
+        expected = sample_texture(textures.frame(frame), uv)
+        torch.testing.assert_close(frame_colours(textures, frame, uv), expected, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_preview_renders_the_same_frames_on_the_hosts_device(device):
+    mesh, textures = waving_grid(frames=10), _noise_keys("extrapolate")
+    rig = preview_rig(mesh)
+    reference = render_preview(mesh, textures, rig, 40, background=(0.2, 0.4, 0.6))  # the library host: CPU
+    with use_host(DeviceHost(device)):
+        frames = render_preview(mesh, textures, rig, 40, background=(0.2, 0.4, 0.6))
+    assert frames.device.type == "cpu" and frames.shape == (10, 40, 80, 3)
+    # the same rays (cast on the CPU) and the same arithmetic: to float rounding, far below an 8-bit step
+    torch.testing.assert_close(frames, reference, atol=1e-4, rtol=0)
+    background = (frames == torch.tensor([0.2, 0.4, 0.6])).all(-1)
+    assert background.any() and not background.all()  # the mesh and the background are both in view
 
 
 def test_front_view_shows_each_texture_quadrant_where_it_belongs_and_the_background_around():

@@ -6,7 +6,7 @@ import trimesh
 
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views.cameras import CameraRig, framed_rig
-from tex4d_core.views.gbuffer import depth_images, estimate_gbuffer_bytes, render_gbuffers
+from tex4d_core.views.gbuffer import depth_images, estimate_gbuffer_bytes, render_gbuffers, surface_hits
 
 
 def sequence(vertex_frames, faces, uvs=None) -> MeshSequence:
@@ -199,6 +199,21 @@ def test_lean_buffer_matches_full_and_rendering_is_deterministic():
     assert torch.equal(lean.depth, full.depth) and torch.equal(lean.mask, full.mask)
     assert torch.equal(again.face_ids, full.face_ids) and torch.equal(again.barycentrics, full.barycentrics)
     assert not torch.equal(full.mask[:, 0], full.mask[:, 1]), "the keyframes differ"
+
+
+def test_surface_hits_are_the_full_buffers_hit_pixels():
+    shape = trimesh.creation.icosphere(subdivisions=3)
+    vertices = torch.tensor(shape.vertices, dtype=torch.float32)
+    frames = [vertices * torch.tensor([1.0 + 0.2 * i, 1.0, 1.0]) for i in range(3)]  # each frame wider
+    mesh = sequence(frames, shape.faces, uvs=(vertices[:, :2] + 1) / 2)
+    rig = framed_rig(mesh.vertices, (0.0, 90.0, 200.0), (0.0, 10.0, -30.0))
+    full = render_gbuffers(mesh, rig, [2, 0], 40)
+    for k, hits in enumerate(surface_hits(mesh, rig, [2, 0], 40)):
+        mask = full.mask[:, k].reshape(-1)
+        assert torch.equal(hits.pixels, mask.nonzero()[:, 0])
+        assert torch.equal(hits.normals, full.normals[:, k].reshape(-1, 3)[mask])
+        assert torch.equal(hits.uv, full.uv[:, k].reshape(-1, 2)[mask])
+    assert not torch.equal(full.mask[:, 0], full.mask[:, 1]), "the frames differ"
 
 
 def test_memory_estimate_covers_the_buffers():

@@ -1,10 +1,16 @@
-"""The pack's own CPU preview renderer: the textured animation seen by a few cameras.
+"""The pack's own preview renderer: the textured animation seen by a few cameras.
 
-Per frame: G-buffers from render_gbuffers (open3d ray casting, one ray per pixel centre),
-the frame's texture looked up bilinearly at each pixel's UV (texture row 0 is v = 1),
-Lambert shading from the interpolated normals plus ambient, and a flat background.
-The result is ComfyUI IMAGE frames (F, H, V * W, 3): the views side by side in rig order,
-one image per frame of the sequence.
+Per frame: what each pixel's ray hits (views.surface_hits: open3d ray casting on the CPU, one ray
+per pixel centre, hit pixels only), the frame's texture looked up bilinearly at each hit's UV
+(texture row 0 is v = 1), Lambert shading from the interpolated normals plus ambient, and a flat
+background. The lookup and shading run on the host's torch device. The result is ComfyUI IMAGE
+frames (F, H, V * W, 3) on the CPU: the views side by side in rig order, one image per frame of
+the sequence.
+
+Between keyframes a frame's texture is a blend of two keyframe textures, and the bilinear lookup
+is linear: the preview blends the two keyframes' lookups instead of blending whole textures (a
+1536^2 blend costs more than the lookups). Frames whose texture is clamped after blending
+(extrapolated past the last keyframe) look up their own blended texture.
 """
 
 from __future__ import annotations
@@ -18,15 +24,14 @@ from .. import host_hooks
 from ..memory_guard import check_memory
 from ..mesh import MeshSequence
 from ..texture import TextureSequence
-from ..views import CameraRig, estimate_gbuffer_bytes, framed_rig, render_gbuffers
+from ..torch_threads import one_torch_thread
+from ..views import CameraRig, SurfaceHits, estimate_gbuffer_bytes, framed_rig, surface_hits
 from .export_geometry import require_uvs
 from .texture_sequence_export import check_matching_lengths
 
 PREVIEW_AZIMUTHS = (0.0, 45.0)  # front and three-quarter view
 PREVIEW_ELEVATIONS = (0.0, 20.0)
-# G-buffers are cast for several frames at once (the rays are built once per call) within this budget.
-GBUFFER_CHUNK_BYTES = 512 * 2**20
-SHADING_COPIES = 6  # frame-sized temporaries of shade_frame: albedo, shading, colour, the blend, the reshape
+SHADING_COPIES = 2  # frame-sized temporaries while a frame is shaded: the hits' colours and indices, slack
 
 
 def preview_rig(
@@ -42,9 +47,18 @@ def preview_rig(
 def sample_texture(texture: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
     """Bilinear lookup of an (S, S, 3) texture at (..., 2) UVs (u right, v up), clamped at the border."""
     grid = torch.stack([uv[..., 0] * 2 - 1, 1 - uv[..., 1] * 2], dim=-1).reshape(1, 1, -1, 2)
-    image = texture.permute(2, 0, 1)[None].float()
+    image = texture.permute(2, 0, 1)[None].float()  # a channels-last view: grid_sample reads it faster than a copy
     sampled = F.grid_sample(image, grid.float(), mode="bilinear", padding_mode="border", align_corners=False)
     return sampled[0, :, 0].T.reshape(*uv.shape[:-1], 3)
+
+
+def frame_colours(textures: TextureSequence, frame: int, uv: torch.Tensor) -> torch.Tensor:
+    """(P, 3) colours of frame `frame`'s texture at (P, 2) UVs (textures and UVs on one device)."""
+    k0, k1, w = textures.blend_weights(frame)
+    if w > 1.0:  # extrapolated: the blend is clamped texel by texel, so blending lookups would differ
+        return sample_texture(textures.frame(frame), uv)
+    first = sample_texture(textures.keyframe_textures[k0], uv)
+    return first if w == 0.0 else torch.lerp(first, sample_texture(textures.keyframe_textures[k1], uv), w)
 
 
 def light_directions(rig: CameraRig) -> torch.Tensor:
@@ -55,35 +69,32 @@ def light_directions(rig: CameraRig) -> torch.Tensor:
 
 
 def shade_frame(
-    mask: torch.Tensor,
-    normals: torch.Tensor,
-    uv: torch.Tensor,
-    texture: torch.Tensor,
+    image: torch.Tensor,
+    hits: SurfaceHits,
+    albedo: torch.Tensor,
     lights: torch.Tensor,
     background: torch.Tensor,
     light_strength: float,
-) -> torch.Tensor:
-    """(V, H, W, 3) shaded views of one frame from its (V, H, W, ...) G-buffer slices.
-    light_strength 0 shows the plain texture; 1 is pure Lambert with no ambient."""
-    albedo = sample_texture(texture, uv)
-    lambert = (normals * lights[:, None, None]).sum(-1).clamp_min(0)
-    shading = (1 - light_strength) + light_strength * lambert
-    colour = (albedo * shading[..., None]).clamp(0, 1)
-    return torch.where(mask[..., None], colour, background.expand_as(colour))
-
-
-def _frames_per_cast(num_views: int, image_size: int) -> tuple[int, int]:
-    """(G-buffer bytes of one frame, frames cast at once within GBUFFER_CHUNK_BYTES)."""
-    per_frame = estimate_gbuffer_bytes(num_views, 1, image_size, full=True, with_uv=True)
-    return per_frame, max(1, GBUFFER_CHUNK_BYTES // per_frame)
+) -> None:
+    """Paints one frame into `image` (H, V * W, 3), views side by side, from its hits and their (P, 3)
+    albedo (all on one device with `lights` (V, 3) and `background` (3,)). light_strength 0 shows
+    the plain texture; 1 is pure Lambert with no ambient."""
+    num_views, size = lights.shape[0], image.shape[0]
+    pixels, normals = hits.pixels.to(image.device), hits.normals.to(image.device)
+    view, within = pixels // (size * size), pixels % (size * size)
+    lambert = (normals * lights.index_select(0, view)).sum(-1).clamp_min(0)
+    colour = (albedo * ((1 - light_strength) + light_strength * lambert)[:, None]).clamp(0, 1)
+    image.copy_(background.expand_as(image))
+    # pixel (view, row, column) sits at row, view * W + column of the side-by-side image
+    row, column = within // size, within % size
+    image.view(-1, 3).index_copy_(0, row * (num_views * size) + view * size + column, colour)
 
 
 def preview_peak_bytes(num_frames: int, num_views: int, image_size: int) -> int:
-    """Peak bytes of render_preview: the frames, one chunk of G-buffers and the shading's temporaries."""
-    chunk = _frames_per_cast(num_views, image_size)[1]
+    """Peak bytes of render_preview: the frames, one frame's ray cast and the shading's temporaries."""
     frame_bytes = image_size * num_views * image_size * 3 * 4
-    gbuffers = estimate_gbuffer_bytes(num_views, min(chunk, num_frames), image_size, full=True, with_uv=True)
-    return (num_frames + SHADING_COPIES) * frame_bytes + gbuffers
+    cast = estimate_gbuffer_bytes(num_views, 1, image_size, full=True, with_uv=True)
+    return (num_frames + SHADING_COPIES) * frame_bytes + cast
 
 
 def render_preview(
@@ -94,37 +105,34 @@ def render_preview(
     background: Sequence[float] = (1.0, 1.0, 1.0),
     light_strength: float = 0.6,
 ) -> torch.Tensor:
-    """(F, H, V * W, 3) float32 frames: every frame of the sequence, views side by side."""
+    """(F, H, V * W, 3) float32 frames on the CPU: every frame of the sequence, views side by side."""
     check_matching_lengths(textures, mesh)
     require_uvs(mesh)
-    background_colour = torch.tensor(tuple(background), dtype=torch.float32)
-    lights = light_directions(rig)
-    chunk = _frames_per_cast(rig.num_views, image_size)[1]
     check_memory(
         preview_peak_bytes(mesh.num_frames, rig.num_views, image_size),
         f"{mesh.num_frames} preview frames of {rig.num_views} views at {image_size} px",
         "image_size",
         "Lower image_size, use fewer azimuths, or load fewer frames",
     )
+    device = host_hooks.torch_device()
+    on_device = TextureSequence(
+        textures.keyframe_textures.to(device), textures.keyframe_indices, textures.num_frames, textures.after_last
+    )
+    lights = light_directions(rig).to(device)
+    background_colour = torch.tensor(tuple(background), dtype=torch.float32, device=device)
     frames = torch.empty(mesh.num_frames, image_size, rig.num_views * image_size, 3)
-    with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress:
-        for start in range(0, mesh.num_frames, chunk):
+    # frames are painted in place on the CPU, or on the device and copied
+    canvas = None if device.type == "cpu" else torch.empty(frames.shape[1:], device=device)
+    # one torch thread: small per-frame ops beside the ray caster's own threads
+    with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress, one_torch_thread():
+        for frame, hits in enumerate(surface_hits(mesh, rig, range(mesh.num_frames), image_size)):
             host_hooks.check_interrupted()
-            chunk_frames = list(range(start, min(start + chunk, mesh.num_frames)))
-            gbuffer = render_gbuffers(mesh, rig, chunk_frames, image_size, full=True)
-            normals, uv = gbuffer.normals, gbuffer.uv
-            assert normals is not None and uv is not None  # a full G-buffer of a mesh with UVs (required above)
-            for k, frame in enumerate(chunk_frames):
-                host_hooks.check_interrupted()
-                views = shade_frame(
-                    gbuffer.mask[:, k],
-                    normals[:, k],
-                    uv[:, k],
-                    textures.frame(frame),
-                    lights,
-                    background_colour,
-                    light_strength,
-                )
-                frames[frame] = views.permute(1, 0, 2, 3).reshape(image_size, -1, 3)
-                progress.update(frame + 1, frames[frame])
+            assert hits.uv is not None  # the mesh has UVs (required above)
+            albedo = frame_colours(on_device, frame, hits.uv.to(device))
+            shade_frame(
+                frames[frame] if canvas is None else canvas, hits, albedo, lights, background_colour, light_strength
+            )
+            if canvas is not None:
+                frames[frame].copy_(canvas)
+            progress.update(frame + 1, frames[frame])
     return frames

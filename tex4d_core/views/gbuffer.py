@@ -123,6 +123,71 @@ def _surface_at_hits(
     return hit_faces, weights, normal, facing.abs().clamp(0, 1), uv
 
 
+@dataclass(frozen=True)
+class _Cast:
+    """One frame's rays through its scene: the rays cast (box by box), their hits and open3d's answer."""
+
+    boxes: _RayBoxes
+    rays: torch.Tensor  # (R, 6) origins and directions, in cast order
+    t_hit: torch.Tensor  # (R,) ray parameter of the hit, inf where the ray misses
+    hits: torch.Tensor  # (R,) bool
+    answer: dict  # open3d's cast_rays result (primitive ids, barycentrics, face normals)
+
+
+class _RayCaster:
+    """The rays of every camera of a rig at one image size, cast frame after frame through each
+    frame's own scene, only inside the box around the frame's projection."""
+
+    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
+        self.rig, self.size = rig, int(image_size)
+        self.faces = mesh.faces.detach().cpu().long()
+        self.faces_uint32 = np.ascontiguousarray(self.faces.numpy(), dtype=np.uint32)
+        self.used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
+        self.used_vertices[self.faces.reshape(-1)] = True
+        origins, directions = rig.rays(self.size)  # (V, H, W, 3)
+        self.rays = torch.cat([origins, directions], dim=-1)
+        forward = rig.rotations()[:, 2][:, None, None]
+        # camera z of origin + t * direction = depth_offset + t * depth_rate
+        self.depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
+        self.depth_rate = (directions * forward).sum(-1)
+
+    def cast(self, vertices: torch.Tensor) -> _Cast:
+        import open3d as o3d
+
+        boxes = _ray_boxes(self.rig, vertices[self.used_vertices], self.size)
+        rays = boxes.gather(self.rays)
+        answer = raycasting_scene(vertices, self.faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(rays.numpy()))
+        t_hit = torch.from_numpy(answer["t_hit"].numpy())
+        return _Cast(boxes, rays, t_hit, torch.isfinite(t_hit), answer)
+
+
+@dataclass(frozen=True)
+class SurfaceHits:
+    """What one frame's rays hit, one row per hit pixel, pixels in order (view, row, column)."""
+
+    pixels: torch.Tensor  # (P,) int64 index of each hit pixel among the (V, H, W) pixels, flattened, increasing
+    normals: torch.Tensor  # (P, 3) float32 interpolated unit normals, turned to face the camera
+    uv: torch.Tensor | None  # (P, 2) float32 interpolated UVs, when the mesh has them
+
+
+def surface_hits(mesh: MeshSequence, rig: CameraRig, frames: Sequence[int], image_size: int) -> Iterator[SurfaceHits]:
+    """Frame after frame, the surface every camera of `rig` sees at each hit pixel: the sparse
+    form of a full G-buffer's normals and UVs, for work that needs only the hit pixels (the preview)."""
+    caster = _RayCaster(mesh, rig, image_size)
+    size = caster.size
+    pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
+    uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
+    for frame in frames:
+        vertices = mesh.vertices[int(frame)].detach().cpu().float()
+        cast = caster.cast(vertices)
+        hit_rays = cast.hits.nonzero()[:, 0]
+        _, _, normals, _, uv = _surface_at_hits(
+            cast.answer, hit_rays, vertices, caster.faces, -cast.rays[:, 3:].index_select(0, hit_rays), uvs
+        )
+        # The cast holds the views in order and each box row-major: its hits come in pixel order.
+        yield SurfaceHits(cast.boxes.gather(pixel_ids)[:, 0].index_select(0, hit_rays), normals, uv)
+
+
 def render_gbuffers(
     mesh: MeshSequence,
     rig: CameraRig,
@@ -137,21 +202,11 @@ def render_gbuffers(
     full=True also normals (the keyframe's interpolated vertex normals, turned to face the
     camera), cosine, face ids, barycentrics, and uv when the mesh has UVs.
     """
-    import open3d as o3d
-
     frames = [int(k) for k in (keyframes.tolist() if isinstance(keyframes, torch.Tensor) else keyframes)]
     if not frames:
         raise ValueError("render_gbuffers needs at least one keyframe")
     num_views, num_keyframes, size = rig.num_views, len(frames), int(image_size)
-    faces = mesh.faces.detach().cpu().long()
-    faces_uint32 = np.ascontiguousarray(faces.numpy(), dtype=np.uint32)
-
-    origins, directions = rig.rays(size)  # (V, H, W, 3)
-    rays = torch.cat([origins, directions], dim=-1)
-    forward = rig.rotations()[:, 2][:, None, None]
-    # camera z of origin + t * direction = depth_offset + t * depth_rate
-    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
-    depth_rate = (directions * forward).sum(-1)
+    caster = _RayCaster(mesh, rig, size)
 
     shape = (num_views, num_keyframes, size, size)
     depth = torch.zeros(shape, dtype=torch.float32)
@@ -166,32 +221,32 @@ def render_gbuffers(
             uv=torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None,
         )
 
-    used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
-    used_vertices[faces.reshape(-1)] = True
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
     # one torch thread: the per-keyframe torch work is small gathers beside the ray caster's own threads
     with host_hooks.progress(num_keyframes, "G-buffers") as progress, one_torch_thread():
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
-            boxes = _ray_boxes(rig, frame_vertices[used_vertices], size)
-            cast = boxes.gather(rays)
-            hit = raycasting_scene(frame_vertices, faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(cast.numpy()))
-            t_hit = torch.from_numpy(hit["t_hit"].numpy())
-            hits = torch.isfinite(t_hit)
+            cast = caster.cast(frame_vertices)
             # Box by box, dense writes: far cheaper than scattering every hit to its pixel.
-            for view, rows, cols, span in boxes.spans():
-                box_hits = hits[span].view(rows.stop - rows.start, -1)
+            for view, rows, cols, span in cast.boxes.spans():
+                box_hits = cast.hits[span].view(rows.stop - rows.start, -1)
                 mask[view, k, rows, cols] = box_hits
                 depth[view, k, rows, cols] = torch.where(
                     box_hits,
-                    depth_offset[view, rows, cols] + t_hit[span].view_as(box_hits) * depth_rate[view, rows, cols],
+                    caster.depth_offset[view, rows, cols]
+                    + cast.t_hit[span].view_as(box_hits) * caster.depth_rate[view, rows, cols],
                     0.0,
                 )
             if full:
-                hit_rays = hits.nonzero()[:, 0]
+                hit_rays = cast.hits.nonzero()[:, 0]
                 surface = _surface_at_hits(
-                    hit, hit_rays, frame_vertices, faces, -cast[:, 3:].index_select(0, hit_rays), uvs
+                    cast.answer,
+                    hit_rays,
+                    frame_vertices,
+                    caster.faces,
+                    -cast.rays[:, 3:].index_select(0, hit_rays),
+                    uvs,
                 )
                 # The cast holds the views in order and each box row-major, so the hits come in
                 # the order of the keyframe's mask pixels.
