@@ -13,9 +13,9 @@ import torch
 import torch.nn.functional as F
 
 from ..tex4d_core import host_hooks
+from ..tex4d_core.cpu_threads import one_torch_thread
 from ..tex4d_core.export import save_animated_webp
 from ..tex4d_core.texture import TextureSequence, beside_coverage
-from ..tex4d_core.torch_threads import one_torch_thread
 
 PREVIEW_SIDE = 192
 MAX_PREVIEW_FRAMES = 36

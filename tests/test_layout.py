@@ -131,7 +131,7 @@ def test_no_import_cycle_in_core():
 
 
 def test_nodes_use_only_the_faces():
-    root_modules = {"tex4d_core.errors", "tex4d_core.host_hooks", "tex4d_core.memory_guard", "tex4d_core.torch_threads"}
+    root_modules = {"tex4d_core.errors", "tex4d_core.host_hooks", "tex4d_core.memory_guard", "tex4d_core.cpu_threads"}
     allowed = {"tex4d_core", *root_modules} | {f"tex4d_core.{s}" for s in STAGES}
     wrong = []
     for path in sorted((REPO_ROOT / "nodes").glob("*.py")):

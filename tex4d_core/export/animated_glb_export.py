@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .. import host_hooks
+from ..cpu_threads import map_on_workers
 from ..memory_guard import check_memory
 from ..mesh import MeshSequence
 from ..texture import TextureSequence
@@ -64,10 +64,9 @@ def animated_glb_bytes(
         "max_morph_targets",
         "Lower max_morph_targets (LINEAR fills the frames between), or save with Save Texture Sequence",
     )
-    images = []
-    for k in used:
-        host_hooks.check_interrupted()
-        images.append(GlbTexture(*encode_image(textures.keyframe_textures[k], image_format)))
+    images = map_on_workers(
+        lambda index: GlbTexture(*encode_image(textures.keyframe_textures[used[index]], image_format)), len(used)
+    )
     return animated_mesh_glb(
         export_rest_pose(mesh, undo_normalisation),
         export_frames(mesh, undo_normalisation),

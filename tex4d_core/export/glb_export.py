@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..torch_threads import one_torch_thread
+from ..cpu_threads import one_torch_thread
 from .export_geometry import unit_normals
 from .gltf_builder import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GltfBuilder
 

@@ -21,10 +21,10 @@ import torch
 import torch.nn.functional as F
 
 from .. import host_hooks
+from ..cpu_threads import one_torch_thread
 from ..memory_guard import check_memory
 from ..mesh import MeshSequence
 from ..texture import TextureSequence
-from ..torch_threads import one_torch_thread
 from ..views import CameraRig, SurfaceHits, estimate_gbuffer_bytes, framed_rig, surface_hits
 from .export_geometry import require_uvs
 from .texture_sequence_export import check_matching_lengths

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import one_torch_thread
 from ..mesh import MeshSequence, vertex_normals
-from ..torch_threads import one_torch_thread
 from .cameras import CameraRig
 from .rendered_views import GBuffer
 

@@ -1,0 +1,66 @@
+"""Worker threads: results in order, progress and interruption on the calling thread, one torch thread each."""
+
+import threading
+import time
+
+import pytest
+import torch
+
+from tex4d_core.cpu_threads import map_on_workers, one_torch_thread
+from tex4d_core.errors import Tex4DInterrupted
+from tex4d_core.host_hooks import LibraryHost, use_host
+
+
+def test_results_come_in_order_and_progress_counts_them_on_the_calling_thread():
+    caller, done, threads = threading.get_ident(), [], set()
+
+    def work(index):
+        time.sleep(0.002 * (index % 3))  # later items may finish first
+        threads.add(threading.get_ident())
+        return index * index, torch.get_num_threads()
+
+    results = map_on_workers(work, 20, lambda n: done.append((n, threading.get_ident())), workers=3)
+    assert [square for square, _ in results] == [i * i for i in range(20)]
+    assert {count for _, count in results} == {1}  # one torch thread in each worker
+    assert done == [(n, caller) for n in range(1, 21)]
+    assert caller not in threads
+
+
+def test_only_two_items_per_worker_are_submitted_ahead():
+    submitted, ahead = [0], []
+
+    class Counting(LibraryHost):
+        def check_interrupted(self):  # called on the calling thread before each item is submitted
+            submitted[0] += 1
+
+    with use_host(Counting()):
+        map_on_workers(lambda index: time.sleep(0.002), 12, lambda n: ahead.append(submitted[0] - n), workers=2)
+    assert submitted[0] == 12 and max(ahead) <= 4
+
+
+def test_an_interruption_stops_submitting_and_a_failure_reaches_the_caller():
+    started = []
+
+    class StopAfter(LibraryHost):
+        def check_interrupted(self):
+            if len(started) >= 3:
+                raise Tex4DInterrupted()
+
+    with use_host(StopAfter()), pytest.raises(Tex4DInterrupted):
+        map_on_workers(lambda index: started.append(index), 100, workers=1)
+    assert len(started) < 100
+
+    def fail(index):
+        if index == 2:
+            raise ValueError("item 2")
+        return index
+
+    with pytest.raises(ValueError, match="item 2"):
+        map_on_workers(fail, 5, workers=2)
+
+
+def test_one_torch_thread_restores_the_count():
+    before = torch.get_num_threads()
+    with one_torch_thread():
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before

@@ -1,0 +1,72 @@
+"""How the pack uses the CPU's threads: torch's own thread count, and worker threads of our own.
+
+Torch's idle OpenMP workers spin for a while after each parallel op and compete with other
+threads for the cores: with the ray caster's threads, or with worker threads that each run torch,
+numpy, zlib or image-encoder calls. On a 2-core machine that also runs other jobs, small and
+mid-sized ops (a frame's normals, a texture's conversion to 8 bits) then run several times slower
+than on one thread (the vertex normals of a 6k-face frame: 0.7 ms on one thread, 8-30 ms on two).
+So work that parallelises by itself runs inside one_torch_thread(), and per-item work that
+releases the GIL (torch, numpy, zlib and Pillow's encoders do) runs on map_on_workers' threads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
+
+import torch
+
+from . import host_hooks
+
+T = TypeVar("T")
+QUEUED_PER_WORKER = 2  # items submitted ahead of the first unfinished one, per worker
+
+
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Torch ops on one CPU thread inside the block (threads started inside it inherit that),
+    the previous count restored after it."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def default_workers() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
+
+
+def map_on_workers(
+    work: Callable[[int], T],
+    count: int,
+    on_done: Callable[[int], None] | None = None,
+    workers: int | None = None,
+) -> list[T]:
+    """[work(0), ..., work(count - 1)], run on worker threads with one torch thread each. Only a few
+    items per worker are submitted ahead, so work that makes something large (a frame) holds a
+    few at a time however many there are. on_done(n) is called as the first n are finished;
+    interruption is checked before each item is submitted, both on the calling thread."""
+    workers = default_workers() if workers is None else max(1, int(workers))
+    pending: deque[Future[T]] = deque()
+    results: list[T] = []
+
+    def finish_first() -> None:
+        results.append(pending.popleft().result())
+        if on_done is not None:
+            on_done(len(results))
+
+    with one_torch_thread(), ThreadPoolExecutor(max_workers=workers, thread_name_prefix="tex4d-worker") as pool:
+        for index in range(count):
+            host_hooks.check_interrupted()
+            pending.append(pool.submit(work, index))
+            while len(pending) >= QUEUED_PER_WORKER * workers or (pending and pending[0].done()):
+                finish_first()
+        while pending:
+            finish_first()
+    return results
