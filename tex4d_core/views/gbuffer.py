@@ -206,7 +206,8 @@ def render_gbuffers(
     if not frames:
         raise ValueError("render_gbuffers needs at least one keyframe")
     num_views, num_keyframes, size = rig.num_views, len(frames), int(image_size)
-    caster = _RayCaster(mesh, rig, size)
+    with one_torch_thread():  # the rays of every pixel: a few large ops
+        caster = _RayCaster(mesh, rig, size)
 
     shape = (num_views, num_keyframes, size, size)
     depth = torch.zeros(shape, dtype=torch.float32)
@@ -271,12 +272,15 @@ def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1
     """
     num_views, num_keyframes, height, width = depth.shape
     images = torch.zeros(num_views, num_keyframes, height, width, 3, dtype=torch.float32, device=depth.device)
-    for view in range(num_views):  # one view at a time keeps the temporaries small
-        foreground = mask[view]
-        inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
-        if inverse.numel() == 0:
-            continue
-        near, far = inverse.max(), inverse.min()
-        fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
-        images[view][foreground] = (far_level + (1.0 - far_level) * fraction)[:, None].expand(-1, 3)
+    # gathers of the foreground (a few percent of the pixels) on one thread: on two, under load, 1.3-4.5 s
+    # instead of 1.0 s for 7 x 24 views at 768 px
+    with one_torch_thread():
+        for view in range(num_views):  # one view at a time keeps the temporaries small
+            foreground = mask[view]
+            inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
+            if inverse.numel() == 0:
+                continue
+            near, far = inverse.max(), inverse.min()
+            fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
+            images[view][foreground] = (far_level + (1.0 - far_level) * fraction)[:, None].expand(-1, 3)
     return images.reshape(num_views * num_keyframes, height, width, 3)
