@@ -30,15 +30,14 @@ def file_entry(path: Path, root: Path, folder_type: str) -> dict:
     return {"filename": relative.name, "subfolder": "" if subfolder == "." else subfolder, "type": folder_type}
 
 
-def _preview_sized(images: torch.Tensor) -> torch.Tensor:
-    """(..., H, W, 3) scaled to PREVIEW_SIDE pixels high: area-averaged down, or nearest up (texels stay crisp)."""
-    height, width = images.shape[-3:-1]
+def _preview_sized(image: torch.Tensor) -> torch.Tensor:
+    """(H, W, 3) scaled to PREVIEW_SIDE pixels high: area-averaged down, or nearest up (texels stay crisp)."""
+    height, width = image.shape[:2]
     if height == PREVIEW_SIDE:
-        return images
+        return image
     size = (PREVIEW_SIDE, max(1, round(width * PREVIEW_SIDE / height)))
     mode = "area" if height > PREVIEW_SIDE else "nearest-exact"
-    batch = images.reshape(-1, height, width, 3).permute(0, 3, 1, 2).float()
-    return F.interpolate(batch, size=size, mode=mode).permute(0, 2, 3, 1).reshape(*images.shape[:-3], *size, 3)
+    return F.interpolate(image.permute(2, 0, 1)[None].float(), size=size, mode=mode)[0].permute(1, 2, 0)
 
 
 def animated_preview(frames: list[torch.Tensor], fps: float) -> dict:
@@ -57,7 +56,7 @@ def texture_sequence_preview_frames(sequence: TextureSequence) -> tuple[list[tor
     stride = math.ceil(sequence.num_frames / MAX_PREVIEW_FRAMES)
     with one_torch_thread():
         small = TextureSequence(
-            _preview_sized(sequence.keyframe_textures).contiguous(),
+            torch.stack([_preview_sized(key) for key in sequence.keyframe_textures]),  # one float32 copy at a time
             sequence.keyframe_indices,
             sequence.num_frames,
             sequence.after_last,
