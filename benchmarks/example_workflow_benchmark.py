@@ -1,9 +1,10 @@
 """Time and peak memory of the example workflow at the paper's shape (72 frames, keyframe interval
 3, 7 views, 50 steps, latent texture 1024, RGB texture 1536) on the built-in demo mesh and the
-analytic prior: each node's seconds and the peak resident memory while it ran, and the totals.
-The model's own time is measured apart: the seconds spent inside the denoiser's forward passes
-(predict_x0) and its decoder (decode), timed by wrapping the pack's Denoiser classes in the worker
-(the pack's code is unchanged); "non-model" is the total without them.
+analytic prior: each node's seconds, CPU seconds (all threads and waited-for subprocesses: a
+steadier measure than seconds on a shared machine) and the peak resident memory while it ran, and
+the totals. The model's own time is measured apart: the seconds spent inside the denoiser's
+forward passes (predict_x0) and its decoder (decode), timed by wrapping the pack's Denoiser classes
+in the worker (the pack's code is unchanged); "non-model" is the total without them.
 
 --baseline CHECKOUT runs the same workflow from that checkout first (e.g. a git worktree of the
 commit before a change), then this one, each in a fresh process, and prints both side by side
@@ -19,6 +20,7 @@ import functools
 import importlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -67,30 +69,37 @@ def example_file(checkout: Path) -> Path:
     raise SystemExit(f"{checkout} has no example workflow")
 
 
+def cpu_seconds() -> float:
+    """CPU seconds of this process's threads and of the subprocesses it has waited for."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _subclasses(cls: type) -> list[type]:
     return [sub for direct in cls.__subclasses__() for sub in (direct, *_subclasses(direct))]
 
 
-def time_model_calls(module_name: str) -> dict[str, float]:
+def time_model_calls(module_name: str) -> dict[str, list[float]]:
     """Wraps MODEL_METHODS of every Denoiser class of the loaded pack `module_name` so that each call
-    adds its seconds to the returned dict (keyed by method name); calls nested in another timed call
-    count once."""
+    adds its [seconds, CPU seconds] to the returned dict (keyed by method name); calls nested in
+    another timed call count once."""
     importlib.import_module(module_name + ".tex4d_core.backends")  # defines the backends' Denoiser classes
     denoiser = importlib.import_module(module_name + ".tex4d_core.backends.denoiser").Denoiser
-    seconds = dict.fromkeys(MODEL_METHODS, 0.0)
+    seconds = {name: [0.0, 0.0] for name in MODEL_METHODS}
     depth = [0]
 
     def timed(name: str, method):
         @functools.wraps(method)
         def call(*args, **kwargs):
             depth[0] += 1
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), cpu_seconds()
             try:
                 return method(*args, **kwargs)
             finally:
                 depth[0] -= 1
                 if depth[0] == 0:
-                    seconds[name] += time.perf_counter() - start
+                    seconds[name][0] += time.perf_counter() - start
+                    seconds[name][1] += cpu_seconds() - cpu
 
         return call
 
@@ -102,26 +111,29 @@ def time_model_calls(module_name: str) -> dict[str, float]:
 
 
 def run_here(checkout: Path, resolution: int) -> dict:
-    """Runs `checkout`'s example workflow with its own code: node -> [seconds, peak bytes], the totals,
-    and the seconds inside the model's own calls."""
+    """Runs `checkout`'s example workflow with its own code: node -> [seconds, CPU seconds, peak bytes],
+    the totals, and the seconds inside the model's own calls."""
     from tex4d_host import load_pack, run_workflow
     from tex4d_host.progress_display import ConsoleProgress
 
     model_seconds = time_model_calls(load_pack(checkout).module_name)
     memory = PeakMemory()
     stages: dict[str, list[float]] = {}
+    node_cpu = [0.0]
 
     class Recorder(ConsoleProgress):
         def node_started(self, index, total, node_id, class_type):
             memory.reset()
+            node_cpu[0] = cpu_seconds()
             super().node_started(index, total, node_id, class_type)
 
         def node_finished(self, index, total, node_id, class_type, seconds, cached):
-            stages[f"{class_type} #{node_id}"] = [seconds, max(memory.peak, memory.resident())]
+            cpu = cpu_seconds() - node_cpu[0]
+            stages[f"{class_type} #{node_id}"] = [seconds, cpu, max(memory.peak, memory.resident())]
             super().node_finished(index, total, node_id, class_type, seconds, cached)
 
     with tempfile.TemporaryDirectory() as scratch:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), cpu_seconds()
         result = run_workflow(
             example_file(checkout),
             overrides={**OVERRIDES, "4.resolution": resolution},
@@ -129,14 +141,14 @@ def run_here(checkout: Path, resolution: int) -> dict:
             temp_dir=Path(scratch) / "temp",
             console=Recorder(),
         )
-        seconds = time.perf_counter() - start
-    peak = max(peak for _, peak in stages.values())
-    model = sum(model_seconds.values())
+        seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu
+    peak = max(peak for _, _, peak in stages.values())
+    model = [sum(values[i] for values in model_seconds.values()) for i in (0, 1)]
     return {
         "stages": stages,
-        "model": {name: [value, None] for name, value in model_seconds.items()},
-        "non-model": [seconds - model, None],
-        "total": [seconds, peak],
+        "model": {name: [*values, None] for name, values in model_seconds.items()},
+        "non-model": [seconds - model[0], cpu - model[1], None],
+        "total": [seconds, cpu, peak],
         "files": len(result.files_written),
     }
 
@@ -155,26 +167,29 @@ def load() -> str:
 def print_table(runs: dict[str, dict]) -> None:
     names = list(runs)
     stages = list(dict.fromkeys(stage for run in runs.values() for stage in run["stages"]))
-    header = f"{'stage':<36}" + "".join(f"{name + ' s':>14}{name + ' GiB':>14}" for name in names)
-    print(header + ("    time ratio" if len(names) == 2 else ""))
+    header = f"{'stage':<36}" + "".join(f"{name + ' s':>10}{name + ' CPU s':>12}{name + ' GiB':>10}" for name in names)
+    print(header + ("  time ratio   CPU ratio" if len(names) == 2 else ""))
     model_rows = [f"  inside the model: {name}" for name in MODEL_METHODS]
     for stage in [*stages, "total", *model_rows, "non-model (total - model calls)"]:
         figures = [_figure(run, stage) for run in runs.values()]
         row = f"{stage:<36}" + "".join(_cells(figure) for figure in figures)
-        if len(names) == 2 and all(figures) and figures[1][0] > 0:
-            row += f"{figures[0][0] / figures[1][0]:>13.1f}x"
+        if len(names) == 2 and all(figures):
+            row += "".join(
+                f"{figures[0][i] / figures[1][i]:>11.1f}x" if figures[1][i] > 0 else f"{'-':>12}" for i in (0, 1)
+            )
         print(row)
 
 
 def _cells(figure: list | None) -> str:
-    """A run's seconds and GiB in a row ('-' for what the run lacks or the row does not measure)."""
-    seconds = f"{figure[0]:>14.2f}" if figure else f"{'-':>14}"
-    memory = f"{figure[1] / 2**30:>14.2f}" if figure and figure[1] is not None else f"{'-':>14}"
-    return seconds + memory
+    """A run's seconds, CPU seconds and GiB in a row ('-' for what the run lacks or the row does not measure)."""
+    if not figure:
+        return f"{'-':>10}{'-':>12}{'-':>10}"
+    memory = f"{figure[2] / 2**30:>10.2f}" if figure[2] is not None else f"{'-':>10}"
+    return f"{figure[0]:>10.2f}{figure[1]:>12.2f}" + memory
 
 
 def _figure(run: dict, stage: str) -> list[float] | None:
-    """[seconds, peak bytes] of a table row: a node, the total, a model method or the non-model time."""
+    """[seconds, CPU seconds, peak bytes] of a table row: a node, the total, a model method or the non-model time."""
     if stage in run["stages"]:
         return run["stages"][stage]
     if stage == "total":
