@@ -1,6 +1,8 @@
 import numpy as np
+import pytest
 import torch
 
+from tests.devices import DEVICES
 from tex4d_core.export.image_files import to_uint8
 
 
@@ -26,3 +28,9 @@ def test_overwriting_conversion_gives_the_same_pixels():
     expected = to_uint8(image)
     np.testing.assert_array_equal(to_uint8(image, overwrite=True), expected)
     assert not torch.equal(image, _image())  # it did scale the caller's temporary in place
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_device_image_converts_to_the_same_pixels(device):
+    image = _image()
+    np.testing.assert_array_equal(to_uint8(image.to(device)), to_uint8(image))

@@ -119,3 +119,16 @@ def test_float16_keyframes_give_float32_frames_equal_to_the_float32_sequence():
     assert torch.equal(half.frame(3), keys[1].half().float())
     half.frame(3).fill_(0.0)  # a frame is the caller's own: the keyframes stay as they were
     assert torch.equal(half.keyframe_textures[1], keys[1].half())
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_frames_written_into_a_given_tensor_equal_new_ones(dtype):
+    keys = torch.rand(3, 8, 8, 3).to(dtype)
+    seq = TextureSequence(keys, torch.tensor([0, 3, 6]), 9, "extrapolate")  # keyframes, blends, clamped frames
+    out = torch.full((8, 8, 3), -1.0)
+    for index in range(9):
+        written = seq.frame(index, out=out)
+        assert written.data_ptr() == out.data_ptr()
+        assert torch.equal(written, seq.frame(index))
+    out.fill_(0.0)
+    assert torch.equal(seq.keyframe_textures, keys)  # the keyframes are never handed out

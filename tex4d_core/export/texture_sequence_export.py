@@ -121,7 +121,7 @@ def save_texture_sequence(
         with host_hooks.progress(textures.num_frames + 1, "Saving texture sequence") as progress:
             write_png_sequence(
                 [folder / texture_file_name(frame) for frame in range(textures.num_frames)],
-                textures.frame,
+                textures.frame,  # into the worker's previous frame
                 int(png_compression),
                 metadata,
                 progress.update,
