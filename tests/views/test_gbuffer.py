@@ -6,7 +6,7 @@ import trimesh
 
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views.cameras import CameraRig, framed_rig
-from tex4d_core.views.gbuffer import depth_images, estimate_gbuffer_bytes, render_gbuffers, surface_hits
+from tex4d_core.views.gbuffer import SurfaceCaster, depth_images, estimate_gbuffer_bytes, render_gbuffers
 
 
 def sequence(vertex_frames, faces, uvs=None) -> MeshSequence:
@@ -208,7 +208,8 @@ def test_surface_hits_are_the_full_buffers_hit_pixels():
     mesh = sequence(frames, shape.faces, uvs=(vertices[:, :2] + 1) / 2)
     rig = framed_rig(mesh.vertices, (0.0, 90.0, 200.0), (0.0, 10.0, -30.0))
     full = render_gbuffers(mesh, rig, [2, 0], 40)
-    for k, hits in enumerate(surface_hits(mesh, rig, [2, 0], 40)):
+    caster = SurfaceCaster(mesh, rig, 40)
+    for k, hits in enumerate(map(caster.hits, [2, 0])):
         mask = full.mask[:, k].reshape(-1)
         assert torch.equal(hits.pixels, mask.nonzero()[:, 0])
         assert torch.equal(hits.normals, full.normals[:, k].reshape(-1, 3)[mask])

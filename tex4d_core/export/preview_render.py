@@ -1,7 +1,7 @@
 """The pack's own preview renderer: the textured animation seen by a few cameras.
 
-Per frame: what each pixel's ray hits (views.surface_hits: open3d ray casting on the CPU, one ray
-per pixel centre, hit pixels only), the frame's texture looked up bilinearly at each hit's UV
+Per frame, on worker threads: what each pixel's ray hits (views.SurfaceCaster: open3d ray casting
+on the CPU, one ray per pixel centre, hit pixels only), the frame's texture looked up bilinearly at each hit's UV
 (texture row 0 is v = 1), Lambert shading from the interpolated normals plus ambient, and a flat
 background. The lookup and shading run on the host's torch device. The result is ComfyUI IMAGE
 frames (F, H, V * W, 3) on the CPU: the views side by side in rig order, one image per frame of
@@ -21,11 +21,11 @@ import torch
 import torch.nn.functional as F
 
 from .. import host_hooks
-from ..cpu_threads import one_torch_thread
+from ..cpu_threads import map_on_workers
 from ..memory_guard import check_memory
 from ..mesh import MeshSequence
 from ..texture import TextureSequence
-from ..views import CameraRig, SurfaceHits, estimate_gbuffer_bytes, framed_rig, surface_hits
+from ..views import CameraRig, SurfaceCaster, SurfaceHits, estimate_gbuffer_bytes, framed_rig
 from .export_geometry import require_uvs
 from .texture_sequence_export import check_matching_lengths
 
@@ -120,19 +120,21 @@ def render_preview(
     )
     lights = light_directions(rig).to(device)
     background_colour = torch.tensor(tuple(background), dtype=torch.float32, device=device)
+    caster = SurfaceCaster(mesh, rig, image_size)
     frames = torch.empty(mesh.num_frames, image_size, rig.num_views * image_size, 3)
-    # frames are painted in place on the CPU, or on the device and copied
-    canvas = None if device.type == "cpu" else torch.empty(frames.shape[1:], device=device)
-    # one torch thread: small per-frame ops beside the ray caster's own threads
-    with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress, one_torch_thread():
-        for frame, hits in enumerate(surface_hits(mesh, rig, range(mesh.num_frames), image_size)):
-            host_hooks.check_interrupted()
-            assert hits.uv is not None  # the mesh has UVs (required above)
-            albedo = frame_colours(on_device, frame, hits.uv.to(device))
-            shade_frame(
-                frames[frame] if canvas is None else canvas, hits, albedo, lights, background_colour, light_strength
-            )
-            if canvas is not None:
-                frames[frame].copy_(canvas)
-            progress.update(frame + 1, frames[frame])
+
+    def paint(frame: int) -> None:
+        hits = caster.hits(frame)
+        assert hits.uv is not None  # the mesh has UVs (required above)
+        albedo = frame_colours(on_device, frame, hits.uv.to(device))
+        out = frames[frame]  # painted in place on the CPU, or on the device and copied
+        target = out if device.type == "cpu" else torch.empty(out.shape, device=device)
+        shade_frame(target, hits, albedo, lights, background_colour, light_strength)
+        if target is not out:
+            out.copy_(target)
+
+    # frames on worker threads: open3d releases the GIL while it casts, so one frame's cast overlaps
+    # another's torch work (72 casts of 2 views at 512 px: 1.29 s one after another, 0.74 s on two threads)
+    with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress:
+        map_on_workers(paint, mesh.num_frames, lambda done: progress.update(done, frames[done - 1]))
     return frames

@@ -3,12 +3,12 @@
 Takes a MeshSequence with UVs and a rig spec (angles, lens); gives Views (TEX4D_VIEWS): the rig
 framed on the whole animation, the keyframe indices, and per-view G-buffers (depth, mask,
 normals, cosine, face ids, barycentrics, UV) at the latent and the RGB resolution; and, frame by
-frame, the surface at each hit pixel only (SurfaceHits), for work that needs no full G-buffer.
+frame, the surface at each hit pixel only (SurfaceCaster, SurfaceHits), for work that needs no full G-buffer.
 """
 
 from .camera_rig_spec import PAPER_PRESET, PAPER_RIG, PROJECTIONS, RIG_PRESETS, rig_spec
 from .cameras import CameraRig, framed_rig
-from .gbuffer import SurfaceHits, depth_images, estimate_gbuffer_bytes, raycasting_scene, render_gbuffers, surface_hits
+from .gbuffer import SurfaceCaster, SurfaceHits, depth_images, estimate_gbuffer_bytes, raycasting_scene, render_gbuffers
 from .keyframes import keyframe_indices
 from .render_views import render_views
 from .rendered_views import GBuffer, Views
@@ -20,6 +20,7 @@ __all__ = [
     "PAPER_RIG",
     "PROJECTIONS",
     "RIG_PRESETS",
+    "SurfaceCaster",
     "SurfaceHits",
     "Views",
     "depth_images",
@@ -30,5 +31,4 @@ __all__ = [
     "render_gbuffers",
     "render_views",
     "rig_spec",
-    "surface_hits",
 ]

@@ -170,22 +170,30 @@ class SurfaceHits:
     uv: torch.Tensor | None  # (P, 2) float32 interpolated UVs, when the mesh has them
 
 
-def surface_hits(mesh: MeshSequence, rig: CameraRig, frames: Sequence[int], image_size: int) -> Iterator[SurfaceHits]:
-    """Frame after frame, the surface every camera of `rig` sees at each hit pixel: the sparse
-    form of a full G-buffer's normals and UVs, for work that needs only the hit pixels (the preview)."""
-    caster = _RayCaster(mesh, rig, image_size)
-    size = caster.size
-    pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
-    uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
-    for frame in frames:
-        vertices = mesh.vertices[int(frame)].detach().cpu().float()
-        cast = caster.cast(vertices)
+class SurfaceCaster:
+    """What every camera of a rig sees of a mesh sequence, frame by frame, at the hit pixels only: the
+    sparse form of a full G-buffer's normals and UVs, for work that needs no full buffer (the
+    preview). The rays are built once; frames may be cast from several threads at once (open3d
+    releases the GIL while it casts)."""
+
+    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
+        self.mesh = mesh
+        with one_torch_thread():  # the rays of every pixel: a few large ops
+            self._caster = _RayCaster(mesh, rig, image_size)
+        size = self._caster.size
+        self._pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
+        self._uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
+
+    def hits(self, frame: int) -> SurfaceHits:
+        vertices = self.mesh.vertices[int(frame)].detach().cpu().float()
+        cast = self._caster.cast(vertices)
         hit_rays = cast.hits.nonzero()[:, 0]
+        towards_camera = -cast.rays[:, 3:].index_select(0, hit_rays)
         _, _, normals, _, uv = _surface_at_hits(
-            cast.answer, hit_rays, vertices, caster.faces, -cast.rays[:, 3:].index_select(0, hit_rays), uvs
+            cast.answer, hit_rays, vertices, self._caster.faces, towards_camera, self._uvs
         )
         # The cast holds the views in order and each box row-major: its hits come in pixel order.
-        yield SurfaceHits(cast.boxes.gather(pixel_ids)[:, 0].index_select(0, hit_rays), normals, uv)
+        return SurfaceHits(cast.boxes.gather(self._pixel_ids)[:, 0].index_select(0, hit_rays), normals, uv)
 
 
 def render_gbuffers(
