@@ -64,3 +64,11 @@ def test_one_torch_thread_restores_the_count():
     with one_torch_thread():
         assert torch.get_num_threads() == 1
     assert torch.get_num_threads() == before
+
+
+@pytest.mark.parametrize("inference", [True, False])
+def test_workers_run_in_the_callers_inference_mode(inference):
+    with torch.inference_mode(inference):
+        frames = torch.zeros(4, 3)  # an inference tensor under inference mode: in-place writes need it too
+        modes = map_on_workers(lambda index: (frames[index].fill_(index), torch.is_inference_mode_enabled())[1], 4)
+    assert modes == [inference] * 4 and frames[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0]

@@ -51,10 +51,16 @@ def map_on_workers(
     """[work(0), ..., work(count - 1)], run on worker threads with one torch thread each. Only a few
     items per worker are submitted ahead, so work that makes something large (a frame) holds a
     few at a time however many there are. on_done(n) is called as the first n are finished;
-    interruption is checked before each item is submitted, both on the calling thread."""
+    interruption is checked before each item is submitted, both on the calling thread. The workers
+    run in the caller's autograd modes (hosts run nodes under inference mode, which is per thread)."""
     workers = default_workers() if workers is None else max(1, int(workers))
     pending: deque[Future[T]] = deque()
     results: list[T] = []
+    inference, grad = torch.is_inference_mode_enabled(), torch.is_grad_enabled()
+
+    def run(index: int) -> T:
+        with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+            return work(index)
 
     def finish_first() -> None:
         results.append(pending.popleft().result())
@@ -64,7 +70,7 @@ def map_on_workers(
     with one_torch_thread(), ThreadPoolExecutor(max_workers=workers, thread_name_prefix="tex4d-worker") as pool:
         for index in range(count):
             host_hooks.check_interrupted()
-            pending.append(pool.submit(work, index))
+            pending.append(pool.submit(run, index))
             while len(pending) >= QUEUED_PER_WORKER * workers or (pending and pending[0].done()):
                 finish_first()
         while pending:

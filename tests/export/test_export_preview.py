@@ -47,7 +47,7 @@ def test_the_preview_renders_the_same_frames_on_the_hosts_device(device):
     mesh, textures = waving_grid(frames=10), _noise_keys("extrapolate")
     rig = preview_rig(mesh)
     reference = render_preview(mesh, textures, rig, 40, background=(0.2, 0.4, 0.6))  # the library host: CPU
-    with use_host(DeviceHost(device)):
+    with use_host(DeviceHost(device)), torch.inference_mode():  # as ComfyUI and the headless host run nodes
         frames = render_preview(mesh, textures, rig, 40, background=(0.2, 0.4, 0.6))
     assert frames.device.type == "cpu" and frames.shape == (10, 40, 80, 3)
     # the same rays (cast on the CPU) and the same arithmetic: to float rounding, far below an 8-bit step
