@@ -59,7 +59,6 @@ def _measure(stage: str, scale: int) -> dict:
         mesh = unwrap_uvs(load_mesh_sequence(demo, frame_count=frames)).mesh
         rig = rig_spec(PAPER_PRESET)
         if stage == "views":
-
             from tex4d_host.pack_loader import load_pack
 
             node = load_pack().node_class_mappings["Tex4DRenderDepthViews"]()

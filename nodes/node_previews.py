@@ -13,6 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from ..tex4d_core import host_hooks
+from ..tex4d_core.cpu_threads import one_torch_thread
 from ..tex4d_core.export import save_animated_webp
 from ..tex4d_core.texture import TextureSequence, beside_coverage
 
@@ -42,14 +43,30 @@ def _preview_sized(image: torch.Tensor) -> torch.Tensor:
 def animated_preview(frames: list[torch.Tensor], fps: float) -> dict:
     """The UI entries of an animated preview of (H, W, 3) frames written to the temp folder."""
     root = host_hooks.temp_directory()
-    path = save_animated_webp(root, PREVIEW_PREFIX, torch.stack([_preview_sized(frame) for frame in frames]), fps)
+    with one_torch_thread():  # frame-sized ops one after another
+        small = torch.stack([_preview_sized(frame) for frame in frames])
+        path = save_animated_webp(root, PREVIEW_PREFIX, small, fps)
     return {"images": [file_entry(path, root, "temp")], "animated": (True,)}
+
+
+def texture_sequence_preview_frames(sequence: TextureSequence) -> tuple[list[torch.Tensor], int]:
+    """The preview's frames, PREVIEW_SIDE high, and the stride between them (every stride-th frame). They are
+    blended from keyframes scaled down first: scaling is linear, so that is each frame scaled down (to
+    rounding; an extrapolated frame is clamped after scaling, not before) without making the large frames."""
+    stride = math.ceil(sequence.num_frames / MAX_PREVIEW_FRAMES)
+    with one_torch_thread():
+        small = TextureSequence(
+            torch.stack([_preview_sized(key) for key in sequence.keyframe_textures]),  # one float32 copy at a time
+            sequence.keyframe_indices,
+            sequence.num_frames,
+            sequence.after_last,
+        )
+        return [small.frame(index) for index in range(0, small.num_frames, stride)], stride
 
 
 def texture_sequence_preview(sequence: TextureSequence, fps: float) -> dict:
     """The texture sequence playing at `fps` (every stride-th frame of long sequences)."""
-    stride = math.ceil(sequence.num_frames / MAX_PREVIEW_FRAMES)
-    frames = [sequence.frame(index) for index in range(0, sequence.num_frames, stride)]
+    frames, stride = texture_sequence_preview_frames(sequence)
     return animated_preview(frames, fps / stride)
 
 
