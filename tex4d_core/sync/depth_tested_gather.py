@@ -4,20 +4,37 @@ The same gather as ViewTexelMap.aggregate of a map built from the RGB G-buffer (
 samples every view that sees its surface point bilinearly, views weighted by cos^alpha), for a
 caller that reads each keyframe once (the bake): nothing is kept between keyframes. Visibility is
 the texel map's depth test of the bilinear taps against the G-buffer already rendered, and the
-occlusion ray only for the pairs that can be occluded: those with a tap pixel that sees a surface
-in front of the texel (about a quarter of the pairs on CesiumMan). The rest differs from the
-texel map only where a ray meets geometry thinner than the gap between a pair's taps
-(tests/sync/test_depth_tested_gather.py: under 1e-4 of the texels).
+occlusion ray only for the pairs that can be occluded: those with a tap pixel that sees a surface in
+front of the plane of the texel's own face (view_taps.in_front_of_face; a fifth of the tap-seen pairs
+on CesiumMan, where a tap merely in front of the texel's depth flags a quarter of all pairs, most of
+them on their own slanted face). The rest differs from the texel map where a ray meets geometry
+thinner than the gap between a pair's taps, or, at grazing angles, clips a neighbouring face of the
+texel's own surface that no tap shows in front of its face (tests/sync/test_depth_tested_gather.py).
+
+Two implementations of one computation, sharing view_taps' constants and formulas:
+- on the CPU, compiled loops (sync.gather_kernel, numba): one pass over the texels, no temporaries
+  per pair; without numba the torch path runs instead, with a warning;
+- on any other torch device (host_hooks.torch_device()), the torch path, in batches of texels, with
+  the views and the layout on the device. Rays are cast on the CPU by open3d either way: only the
+  suspect pairs' points travel there and back.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import warnings
+
+import numpy as np
 import torch
 
+from .. import host_hooks
 from ..uv import TexelLayout
 from ..views import CameraRig, raycasting_scene
 from .view_taps import (
     bilinear_taps,
+    facing_face_normals,
+    in_front_of_face,
     in_view,
     occlusion_tolerance,
     project_to_views,
@@ -25,8 +42,151 @@ from .view_taps import (
     tap_depth_tolerance,
 )
 
-# Texels per batch: the (n, V, 4, 4) tap samples stay a few tens of MB.
+# Texels per batch of the torch path: the (n, V, 4, 4) tap samples stay a few tens of MB.
 TEXELS_PER_BATCH = 65_536
+NUMBA_MISSING_WARNING = (
+    "Tex4D: numba is not available ({error}); the bake runs on its slower torch path on the CPU. "
+    "Install it into the Python that runs the pack for the fast one: pip install numba"
+)
+
+
+class KeyframeGather:
+    """The depth-tested gather of one rig and TexelLayout, prepared once (per bake) and called per keyframe.
+
+    device: where the torch path runs (default: the host's torch device); on the CPU the compiled
+    kernel runs unless use_kernel is False (or numba cannot be imported)."""
+
+    def __init__(
+        self, rig: CameraRig, layout: TexelLayout, device: torch.device | None = None, use_kernel: bool = True
+    ):
+        self.rig, self.layout = rig, layout
+        self.device = torch.device(host_hooks.torch_device() if device is None else device)
+        self.kernel = _compiled_gather() if use_kernel and self.device.type == "cpu" else None
+        if self.kernel is not None:
+            # What depends only on the atlas: each texel's face corners and barycentrics.
+            self.corners = layout.faces.index_select(0, layout.face_ids).to(torch.int32).numpy()
+            self.barycentrics = _contiguous(layout.barycentrics)
+        else:
+            self.device_layout = dataclasses.replace(
+                layout,
+                face_ids=layout.face_ids.to(self.device),
+                barycentrics=layout.barycentrics.to(self.device),
+                faces=layout.faces.to(self.device),
+            )
+        self.rays_cast = 0  # occlusion rays cast so far, over all calls
+
+    def __call__(
+        self, vertices: torch.Tensor, images: torch.Tensor, mask: torch.Tensor, depth: torch.Tensor, alpha: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One keyframe: (N, 3) vertices, (V, H, W, C) view images, the G-buffer's (V, H, W) mask and
+        depth -> ((T, C) cos^alpha-weighted mean of the views that see each texel, (T,) total
+        weight; 0 where unseen), float32 on the CPU."""
+        vertices = vertices.detach().cpu().float()
+        if self.kernel is not None:
+            return self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha))
+        return self._gather_torch(vertices, images, mask, depth, float(alpha))
+
+    def _gather_compiled(self, gather_keyframe, vertices, images, mask, depth, alpha):
+        occlusion = occlusion_tolerance(vertices)
+        rays = _OcclusionRays(self.rig, vertices, self.layout.faces, occlusion)
+        vertex_normals = self.layout.welded_vertex_normals(vertices)
+        surface = (self.corners, self.barycentrics, _contiguous(vertices), _contiguous(vertex_normals))
+        # The views are read where they are, without a copy (strided views of the IMAGE batch are fine).
+        views = (
+            images.detach().cpu().float().numpy(),
+            mask.detach().cpu().numpy(),
+            depth.detach().cpu().float().numpy(),
+        )
+
+        def rays_blocked(points: np.ndarray, pair_views: np.ndarray, depths: np.ndarray) -> np.ndarray:
+            return rays.blocked(
+                torch.from_numpy(points), torch.from_numpy(pair_views), torch.from_numpy(depths)
+            ).numpy()
+
+        values, weight = gather_keyframe(self.rig, surface, views, occlusion, alpha, rays_blocked)
+        self.rays_cast += rays.cast
+        return torch.from_numpy(values), torch.from_numpy(weight)
+
+    def _gather_torch(self, vertices, images, mask, depth, alpha):
+        rig, layout, device = self.rig, self.device_layout, self.device
+        num_views, size, channels = images.shape[0], images.shape[1], images.shape[-1]
+        # Colour and depth side by side: one gather reads a tap's whole pixel. Background at
+        # infinite depth fails the depth test.
+        mask, depth = mask.to(device), depth.to(device)
+        pixels = torch.cat([images.to(device).float(), torch.where(mask, depth, torch.inf)[..., None]], -1)
+        pixels = pixels.reshape(num_views * size * size, channels + 1)
+        vertex_normals = layout.welded_vertex_normals(vertices).to(device)
+        occlusion = occlusion_tolerance(vertices)
+        rays = _OcclusionRays(rig, vertices, layout.faces.cpu(), occlusion)
+        on_device = vertices.to(device)
+        values = torch.zeros(layout.num_texels, channels, device=device)
+        weight = torch.zeros(layout.num_texels, device=device)
+        for texels in torch.arange(layout.num_texels, device=device).split(TEXELS_PER_BATCH):
+            points = layout.positions(on_device, texels)
+            normals = layout.normals(on_device, texels, vertex_normals)
+            face_normals = facing_face_normals(
+                on_device, layout.faces, layout.face_ids.index_select(0, texels), normals
+            )
+            xy, point_depth, cosine = project_to_views(rig, points, normals, size)
+            # Pairs in view-major order: consecutive taps read the same view's image, which stays in cache.
+            pair = in_view(xy, point_depth, cosine, size).t().reshape(-1).nonzero()[:, 0]  # flat (view, texel)
+            view, row = (pair // texels.numel()).to(torch.int32), pair % texels.numel()
+            flat = row * num_views + view  # flat (texel, view) of the (n, V) tables
+            xy = xy.reshape(-1, 2).index_select(0, flat)
+            point_depth = point_depth.reshape(-1).index_select(0, flat)
+            cosine = cosine.reshape(-1).index_select(0, flat)
+
+            taps, tap_weights = bilinear_taps(xy, size)
+            tolerance = tap_depth_tolerance(rig, point_depth, cosine, size, occlusion)
+            samples = pixels.index_select(0, ((view * (size * size))[:, None] + taps.clamp_min(0)).view(-1))
+            samples = samples.view(-1, 4, channels + 1)
+            tap_depth = torch.where(taps >= 0, samples[..., channels], torch.inf)
+            on_surface = (tap_depth - point_depth[:, None]).abs() <= tolerance[:, None]
+            tap_weights = torch.where(on_surface, tap_weights, 0.0)
+            total = tap_weights.sum(-1)
+            seen = total > 0
+            # Only a tap pixel that sees a surface in front of the texel's own face may show an occluder.
+            in_front = in_front_of_face(
+                rig, face_normals.index_select(0, row), view, xy, point_depth, tap_depth, occlusion, size
+            )
+            suspect = (seen & in_front.any(-1)).nonzero()[:, 0]
+            if suspect.numel():
+                blocked = rays.blocked(
+                    points.index_select(0, row.index_select(0, suspect)),
+                    view.index_select(0, suspect),
+                    point_depth.index_select(0, suspect),
+                )
+                seen[suspect[blocked.to(device)]] = False
+            view_weight = torch.where(seen, cosine.pow(alpha), 0.0)
+            # Each view's bilinear sample (taps renormalised over those on the surface) times cos^alpha.
+            tap_weights *= (view_weight / torch.where(seen, total, 1.0))[:, None]
+            sample = torch.bmm(tap_weights[:, None, :], samples)[:, 0, :channels]
+            texel = texels.index_select(0, row)
+            values.index_add_(0, texel, sample)
+            weight.index_add_(0, texel, view_weight)
+        values /= torch.where(weight > 0, weight, 1.0)[:, None]
+        self.rays_cast += rays.cast
+        return values.cpu(), weight.cpu()
+
+
+class _OcclusionRays:
+    """The occlusion rays of one keyframe, cast on the CPU; its scene is built when the first is cast."""
+
+    def __init__(self, rig: CameraRig, vertices: torch.Tensor, faces: torch.Tensor, occlusion: float):
+        self.rig, self.vertices, self.faces, self.occlusion = rig, vertices, faces, occlusion
+        self.scene = None
+        self.cast = 0
+
+    def blocked(self, points: torch.Tensor, view: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        """(P,) bool on the CPU: the ray from view[i]'s camera to points[i] meets the mesh before it."""
+        if self.scene is None:
+            self.scene = raycasting_scene(self.vertices, self.faces)
+        self.cast += int(points.shape[0])
+        return ray_occluded(self.rig, self.scene, points.cpu(), view.cpu(), depth.cpu(), self.occlusion)
+
+
+def _contiguous(tensor: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(tensor.numpy(), dtype=np.float32)
 
 
 def gather_keyframe_views(
@@ -38,60 +198,20 @@ def gather_keyframe_views(
     depth: torch.Tensor,
     alpha: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """One keyframe: (N, 3) vertices, (V, H, W, C) view images, the G-buffer's (V, H, W) mask and
-    depth -> ((T, C) cos^alpha-weighted mean of the views that see each texel, (T,) total weight;
-    0 where unseen)."""
-    num_views, size, channels = images.shape[0], images.shape[1], images.shape[-1]
-    vertices = vertices.detach().cpu().float()
-    # Colour and depth side by side: one gather reads a tap's whole pixel. Background at
-    # infinite depth fails the depth test.
-    pixels = torch.cat([images.float(), torch.where(mask, depth, torch.inf)[..., None]], -1)
-    pixels = pixels.reshape(num_views * size * size, channels + 1)
-    vertex_normals = layout.welded_vertex_normals(vertices)
-    occlusion = occlusion_tolerance(vertices)
-    values = torch.zeros(layout.num_texels, channels)
-    weight = torch.zeros(layout.num_texels)
-    scene = None  # the keyframe's ray-casting scene, built when a pair first needs a ray
-    for texels in torch.arange(layout.num_texels).split(TEXELS_PER_BATCH):
-        points = layout.positions(vertices, texels)
-        normals = layout.normals(vertices, texels, vertex_normals)
-        xy, point_depth, cosine = project_to_views(rig, points, normals, size)
-        # Pairs in view-major order: consecutive taps read the same view's image, which stays in cache.
-        pair = in_view(xy, point_depth, cosine, size).t().reshape(-1).nonzero()[:, 0]  # flat (view, texel)
-        view, row = (pair // texels.numel()).to(torch.int32), pair % texels.numel()
-        flat = row * num_views + view  # flat (texel, view) of the (n, V) tables
-        xy = xy.reshape(-1, 2).index_select(0, flat)
-        point_depth = point_depth.reshape(-1).index_select(0, flat)
-        cosine = cosine.reshape(-1).index_select(0, flat)
+    """One keyframe's gather (KeyframeGather on the host's device): (N, 3) vertices, (V, H, W, C)
+    view images, the G-buffer's (V, H, W) mask and depth -> ((T, C) values, (T,) total weight)."""
+    return KeyframeGather(rig, layout)(vertices, images, mask, depth, alpha)
 
-        taps, tap_weights = bilinear_taps(xy, size)
-        tolerance = tap_depth_tolerance(rig, point_depth, cosine, size, occlusion)
-        samples = pixels.index_select(0, ((view * (size * size))[:, None] + taps.clamp_min(0)).view(-1))
-        samples = samples.view(-1, 4, channels + 1)
-        tap_depth = torch.where(taps >= 0, samples[..., channels], torch.inf)
-        on_surface = (tap_depth - point_depth[:, None]).abs() <= tolerance[:, None]
-        tap_weights = torch.where(on_surface, tap_weights, 0.0)
-        total = tap_weights.sum(-1)
-        seen = total > 0
-        # Only a pair with a tap pixel that sees something in front of the texel may be occluded.
-        suspect = (seen & (tap_depth < (point_depth - occlusion)[:, None]).any(-1)).nonzero()[:, 0]
-        if suspect.numel():
-            scene = raycasting_scene(vertices, layout.faces) if scene is None else scene
-            blocked = ray_occluded(
-                rig,
-                scene,
-                points.index_select(0, row.index_select(0, suspect)),
-                view.index_select(0, suspect),
-                point_depth.index_select(0, suspect),
-                occlusion,
-            )
-            seen[suspect[blocked]] = False
-        view_weight = torch.where(seen, cosine.pow(alpha), 0.0)
-        # Each view's bilinear sample (taps renormalised over those on the surface) times cos^alpha.
-        tap_weights *= (view_weight / torch.where(seen, total, 1.0))[:, None]
-        sample = torch.bmm(tap_weights[:, None, :], samples)[:, 0, :channels]
-        texel = texels.index_select(0, row)
-        values.index_add_(0, texel, sample)
-        weight.index_add_(0, texel, view_weight)
-    values /= torch.where(weight > 0, weight, 1.0)[:, None]
-    return values, weight
+
+@functools.cache
+def _compiled_gather():
+    """sync.gather_kernel's gather_keyframe, or None (with a warning, once per process) where numba fails to load."""
+    try:
+        with warnings.catch_warnings():
+            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
+            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            from .gather_kernel import gather_keyframe
+    except Exception as error:  # missing or broken (e.g. built for another numpy): the torch path still works
+        warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
+        return None
+    return gather_keyframe

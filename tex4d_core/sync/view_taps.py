@@ -35,7 +35,7 @@ def project_to_views(
     every view, (n, V) camera depth and (n, V) cos(normal, direction to the camera)."""
     num_views = rig.num_views
     # Every (point, view) at once: one matrix product gives all camera coordinates.
-    rotation, centres = rig.rotations(), rig.positions()
+    rotation, centres = rig.rotations().to(points), rig.positions().to(points)
     camera = (points @ rotation.reshape(3 * num_views, 3).T).view(-1, num_views, 3)
     camera -= (rotation @ centres[:, :, None])[:, :, 0]
     depth = camera[..., 2]
@@ -66,6 +66,51 @@ def tap_depth_tolerance(
     return TAP_DEPTH_FOOTPRINTS * pixel_footprint(rig, depth, size) * (1 + slope) + occlusion
 
 
+def facing_face_normals(
+    vertices: torch.Tensor, faces: torch.Tensor, face_ids: torch.Tensor, normals: torch.Tensor
+) -> torch.Tensor:
+    """(n, 3) normals (not normalised) of the flat faces `face_ids` that texels lie on, each on the
+    side of the texel's smooth normal `normals` (n, 3)."""
+    corners = vertices[faces.index_select(0, face_ids)]
+    flat = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return torch.where(((flat * normals).sum(-1) < 0)[:, None], -flat, flat)
+
+
+def in_front_of_face(
+    rig: CameraRig,
+    face_normals: torch.Tensor,
+    view: torch.Tensor,
+    xy: torch.Tensor,
+    depth: torch.Tensor,
+    tap_depth: torch.Tensor,
+    occlusion: float,
+    size: int,
+) -> torch.Tensor:
+    """(P, 4) bool: the bilinear taps of pairs (xy (P, 2) in view `view` (P,), at camera depth `depth`)
+    whose pixels see a surface (at tap_depth (P, 4), inf where none) more than `occlusion` in front
+    of the plane through the pair's point with normal face_normals (P, 3), the point's flat face.
+
+    Such a tap may show an occluder of the point; a tap on or behind that plane shows the point's
+    own face, or a surface curving away from the camera, however slanted the face. Where a tap's
+    ray does not meet the plane from its front (the face seen edge-on), any surface counts as in front.
+    """
+    camera_normal = (rig.rotations().to(xy).index_select(0, view) @ face_normals[:, :, None])[..., 0]
+    shifted = xy - 0.5
+    # (dx, dy) from the point's projection to each tap's pixel centre, in bilinear_taps' order.
+    corners = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], device=xy.device, dtype=xy.dtype)
+    steps = corners - (shifted - torch.floor(shifted))[:, None, :]
+    if rig.projection == "perspective":
+        # The plane's depth at a tap is depth * facing / (facing + change); facing < 0 for a face that
+        # faces the camera, so "in front" is multiplied out by the (negative) denominator.
+        slope = camera_normal[:, :2] / rig.focal_length(size)
+        facing = (slope * (xy - size / 2)).sum(-1)[:, None] + camera_normal[:, 2:]
+        denominator = facing + (steps * slope[:, None]).sum(-1)
+        beyond = (tap_depth + occlusion) * denominator > depth[:, None] * facing
+        return torch.where(denominator < 0, beyond, torch.isfinite(tap_depth))
+    slope = camera_normal[:, :2] * (2 * rig.ortho_half_extent / size) / camera_normal[:, 2:]
+    return tap_depth + occlusion < depth[:, None] - (steps * slope[:, None]).sum(-1)
+
+
 def bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Continuous pixel coordinates (P, 2) -> the 4 surrounding pixel centres as flat int32
     indices (P, 4), -1 outside the image, and their bilinear weights (P, 4)."""
@@ -76,7 +121,7 @@ def bilinear_taps(xy: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tens
     fx, fy = fraction.unbind(-1)
     left, right, top, bottom = col0 >= 0, col0 < size - 1, row0 >= 0, row0 < size - 1
     inside = torch.stack([left & top, right & top, left & bottom, right & bottom], -1)
-    flat = (row0 * size + col0)[:, None] + torch.tensor([0, 1, size, size + 1], dtype=torch.int32)
+    flat = (row0 * size + col0)[:, None] + torch.tensor([0, 1, size, size + 1], dtype=torch.int32, device=xy.device)
     weights = (torch.stack([1 - fy, fy], -1)[:, :, None] * torch.stack([1 - fx, fx], -1)[:, None, :]).reshape(-1, 4)
     return flat.masked_fill_(~inside, -1), weights.masked_fill_(~inside, 0.0)
 
