@@ -2,7 +2,8 @@
 
 The charts are a synthetic atlas: about 60 % of the texture in blobs with gutters between them,
 and 3 % of the chart texels left unseen in holes, as in a real bake. Prints, per size: planning
-(the nearest-chart lookup, once per bake) and filling one keyframe's texture.
+(the nearest-chart lookup and the pyramid's targets, once per bake) and filling one keyframe's
+texture in place, as the bake does.
 
     python benchmarks/texture_fill_benchmark.py
     python benchmarks/texture_fill_benchmark.py --sizes 1024 2048
@@ -19,7 +20,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tex4d_core.texture.texture_fill import fill_texture, plan_texture_fill  # noqa: E402
+from tex4d_core.texture.texture_fill import fill_texture_in_place, plan_texture_fill  # noqa: E402
 
 
 def synthetic_atlas(size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -44,7 +45,7 @@ def main() -> None:
         start = time.perf_counter()
         plan = plan_texture_fill(known, chart)
         planned = time.perf_counter()
-        fill_texture(image, plan)
+        fill_texture_in_place(image, plan)  # as the bake fills each keyframe's texture
         done = time.perf_counter()
         print(
             f"{size}^2: charts {float(chart.float().mean()):.1%}, unseen chart texels "

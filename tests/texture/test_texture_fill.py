@@ -1,10 +1,11 @@
 import pytest
 import torch
+import torch.nn.functional as F
 
 from tex4d_core.texture.texture_fill import (
     NOTHING_KNOWN_COLOUR,
-    dilate_charts,
     fill_texture,
+    fill_texture_in_place,
     nearest_chart_texels,
     plan_texture_fill,
     pull_push_fill,
@@ -72,7 +73,7 @@ def test_gutter_texels_take_the_colour_of_the_nearest_chart():
     image[2:8, 2:8] = torch.tensor([1.0, 0.0, 0.0])
     image[12:18, 12:18] = torch.tensor([0.0, 0.0, 1.0])
 
-    dilated = dilate_charts(image, nearest_chart_texels(chart))
+    dilated = fill_texture(image, plan_texture_fill(chart, chart))  # every chart texel known: gutters only
 
     assert torch.equal(dilated[chart], image[chart])
     assert torch.equal(dilated[8, 5], torch.tensor([1.0, 0.0, 0.0]))  # just below chart A
@@ -103,3 +104,49 @@ def test_fill_texture_fills_charts_then_gutters():
     assert torch.equal(filled[0, 0], filled[4, 4])  # corner gutter = nearest chart corner
     assert torch.equal(filled[12, 23], filled[12, 19])
     assert float(filled.min()) > 0.0
+
+
+def _dense_pull_push(image: torch.Tensor, known: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """The pyramid of pull_push_fill computed over every texel of every level (pushing down to the
+    full resolution everywhere), as the fill did before it was planned: the reference."""
+    weight = known[None, None].float()
+    colour = torch.where(known[None, None], image.permute(2, 0, 1)[None], 0.0)
+    pyramid = []
+    while max(colour.shape[-2:]) > 1:
+        height, width = colour.shape[-2:]
+        padding = (0, width % 2, 0, height % 2)
+        weighted, padded = F.pad(colour * weight, padding), F.pad(weight, padding)
+        weighted_sum = F.avg_pool2d(weighted, 2, divisor_override=1)
+        weight_sum = F.avg_pool2d(padded, 2, divisor_override=1)
+        colour, weight = weighted_sum / weight_sum.clamp_min(1e-12), weight_sum.clamp(max=1.0)
+        pyramid.append((colour, weight))
+    filled = pyramid[-1][0]
+    for colour, weight in reversed(pyramid[:-1]):
+        filled = torch.lerp(_upsampled(filled, colour.shape[-2:]), colour, weight)
+    coarse = _upsampled(filled, image.shape[:2])[0].permute(1, 2, 0)
+    return torch.where((region & ~known)[..., None], coarse, image)
+
+
+def _upsampled(coarse: torch.Tensor, size) -> torch.Tensor:
+    height, width = size
+    padded = F.interpolate(coarse, size=(height + height % 2, width + width % 2), mode="bilinear", align_corners=False)
+    return padded[..., :height, :width]
+
+
+@pytest.mark.parametrize("size", [96, 75])
+def test_the_planned_fill_in_place_writes_what_the_dense_pyramid_gives(size):
+    """fill_texture_in_place touches only the unknown chart texels and the gutters, and reads the
+    full resolution only for the first pull level; it must give the dense pyramid's texture."""
+    generator = torch.Generator().manual_seed(size)
+    rows, cols = torch.meshgrid(torch.linspace(0, 1, size), torch.linspace(0, 1, size), indexing="ij")
+    chart = (torch.sin(rows * 17.0) * torch.cos(cols * 13.0)) > -0.3
+    known = chart & (torch.rand(size, size, generator=generator) > 0.1)
+    image = torch.where(known[..., None], torch.rand(size, size, 3, generator=generator), 0.0)
+    expected = _dense_pull_push(image, known, chart)
+    expected = expected.reshape(-1, 3)[nearest_chart_texels(chart)].reshape(size, size, 3)
+
+    filled = image.clone()
+    fill_texture_in_place(filled, plan_texture_fill(known, chart))
+
+    torch.testing.assert_close(filled, expected, rtol=0, atol=1e-6)  # float32 sums in another order
+    assert torch.equal(filled[known], image[known])

@@ -1,6 +1,6 @@
 """Give every texel of a baked texture a sensible colour.
 
-Two steps, both over the whole S x S image:
+Two steps:
 1. Pull-push (Gortler et al. 1996, "The Lumigraph"): texels of the charts that no view saw
    are filled from an image pyramid built over the known texels only. Pull: each coarser
    level is the weight-normalised mean of the known texels below it (weights clamped to 1).
@@ -11,8 +11,12 @@ Two steps, both over the whole S x S image:
    (exact Euclidean nearest, scipy's distance transform), so bilinear filtering and
    mip-mapping never mix in a background colour.
 
-The masks of a bake are the same for all its keyframes, so the nearest-chart lookup is
-planned once (`plan_texture_fill`) and applied to every keyframe's texture.
+The masks of a bake are the same for all its keyframes, so everything that depends only on them is
+planned once (`plan_texture_fill`): the pyramid's first level of weights, the unknown chart texels
+(the only full-resolution texels that the push writes) with their four taps in that level, and each
+gutter texel's nearest chart texel. Filling a keyframe in place (`fill_texture_in_place`) then reads
+the full-resolution texture once, for the first pull level, and writes only the unknown chart texels
+and the gutters: no full-size temporaries.
 """
 
 from __future__ import annotations
@@ -27,6 +31,69 @@ import torch.nn.functional as F
 NOTHING_KNOWN_COLOUR = 0.5
 
 
+@dataclass(frozen=True, eq=False)
+class PullPushPlan:
+    """What pull-push filling needs of its masks, for any image of their (H, W) size."""
+
+    known: torch.Tensor  # (H, W) bool known texels inside the region
+    targets: torch.Tensor  # (P,) int64 flat index of the region's texels that are not known
+    target_taps: torch.Tensor  # (P, 4) int64 flat index of each target's bilinear taps in the first level
+    target_tap_weights: torch.Tensor  # (P, 4) float32
+    first_weight_sum: torch.Tensor  # (h, w) float32 known texels under each first-level texel
+
+    @property
+    def first_level_size(self) -> tuple[int, int]:
+        return int(self.first_weight_sum.shape[0]), int(self.first_weight_sum.shape[1])
+
+
+def plan_pull_push(known: torch.Tensor, region: torch.Tensor | None = None) -> PullPushPlan:
+    """Plan pull-push filling of the texels of `region` (default: all) that are not `known`, (H, W) bool."""
+    region = torch.ones_like(known, dtype=torch.bool) if region is None else region.bool()
+    known = known.bool() & region
+    height, width = known.shape
+    targets = (region & ~known).reshape(-1).nonzero()[:, 0]
+    first_weight_sum = _first_level_sums(known[..., None].float())[..., 0]
+    rows, row_weights = _upsampling_taps(targets // width, first_weight_sum.shape[0])
+    cols, col_weights = _upsampling_taps(targets % width, first_weight_sum.shape[1])
+    first_width = first_weight_sum.shape[1]
+    # Taps and weights in the order (top left, top right, bottom left, bottom right).
+    taps = torch.stack([row * first_width + col for row in rows for col in cols], -1)
+    weights = torch.stack([along_rows * along_cols for along_rows in row_weights for along_cols in col_weights], -1)
+    return PullPushPlan(
+        known=known, targets=targets, target_taps=taps, target_tap_weights=weights, first_weight_sum=first_weight_sum
+    )
+
+
+def pull_push_in_place(image: torch.Tensor, plan: PullPushPlan) -> None:
+    """Writes the pull-push interpolation of the plan's known texels of `image` (H, W, C) into its
+    targets. Every texel that is not known must hold 0 (as a bake's texture does before its fill):
+    the first pull level then sums whole 2x2 blocks, with no mask."""
+    if image.dim() != 3 or image.shape[:2] != plan.known.shape:
+        raise ValueError(
+            f"pull_push needs an (H, W, C) image of the plan's size {tuple(plan.known.shape)}, got {tuple(image.shape)}"
+        )
+    if plan.targets.numel() == 0:
+        return
+    flat = image.view(-1, image.shape[-1])
+    if not bool(plan.first_weight_sum.any()):
+        flat[plan.targets] = NOTHING_KNOWN_COLOUR
+        return
+    weight_sum = plan.first_weight_sum[None, None]
+    colour = _first_level_sums(image).permute(2, 0, 1)[None] / weight_sum.clamp_min(1e-12)
+    pyramid = [(colour, weight_sum.clamp(max=1.0))]
+    while max(colour.shape[-2:]) > 1:
+        colour, weight = _pull(*pyramid[-1])
+        pyramid.append((colour, weight))
+
+    filled = pyramid[-1][0]  # the 1x1 level: the mean of all known texels
+    for colour, weight in reversed(pyramid[:-1]):
+        filled = torch.lerp(_upsample(filled, colour.shape[-2:]), colour, weight)  # exactly `colour` where weight is 1
+    # At full resolution only the targets change: each takes the bilinear upsampling of the first level.
+    first = filled[0].flatten(1)
+    taps = first[:, plan.target_taps.reshape(-1)].view(image.shape[-1], -1, 4)
+    flat[plan.targets] = (taps * plan.target_tap_weights).sum(-1).t().to(image.dtype)
+
+
 def pull_push_fill(image: torch.Tensor, known: torch.Tensor, region: torch.Tensor | None = None) -> torch.Tensor:
     """(S, S, C) image, (S, S) bool known -> a new image in which the texels of `region` (default: all)
     that are not known hold the pull-push interpolation of the known ones; other texels are unchanged."""
@@ -34,27 +101,35 @@ def pull_push_fill(image: torch.Tensor, known: torch.Tensor, region: torch.Tenso
         raise ValueError(
             f"pull_push_fill needs an (H, W, C) image and an (H, W) mask, got {tuple(image.shape)} and {tuple(known.shape)}"
         )
-    region = torch.ones_like(known) if region is None else region
-    known = known.bool() & region.bool()
-    targets = region.bool() & ~known
-    if not bool(targets.any()):
-        return image.clone()
-    if not bool(known.any()):
-        return torch.where(targets[..., None], torch.full_like(image, NOTHING_KNOWN_COLOUR), image)
+    plan = plan_pull_push(known, region)
+    zeroed = torch.where(plan.known[..., None], image, 0.0)
+    pull_push_in_place(zeroed, plan)
+    filled = image.clone(memory_format=torch.contiguous_format)
+    filled.view(-1, image.shape[-1])[plan.targets] = zeroed.view(-1, image.shape[-1])[plan.targets]
+    return filled
 
-    weight = known[None, None].float()
-    colour = torch.where(known[None, None], image.permute(2, 0, 1)[None].float(), 0.0)  # (1, C, H, W)
-    pyramid = []
-    while max(colour.shape[-2:]) > 1:
-        colour, weight = _pull(colour, weight)
-        pyramid.append((colour, weight))
 
-    filled = pyramid[-1][0]  # the 1x1 level: the mean of all known texels
-    for colour, weight in reversed(pyramid[:-1]):
-        filled = torch.lerp(_upsample(filled, colour.shape[-2:]), colour, weight)  # exactly `colour` where weight is 1
-    # At full resolution the weights are 0 or 1: known texels keep their value, targets take the pyramid's.
-    coarse = _upsample(filled, image.shape[:2])[0].permute(1, 2, 0).to(image.dtype)
-    return torch.where(targets[..., None], coarse, image)
+def _first_level_sums(image: torch.Tensor) -> torch.Tensor:
+    """(H, W, C) -> (ceil(H/2), ceil(W/2), C) float32 sums of its 2x2 blocks (odd sides padded with 0)."""
+    height, width, channels = image.shape
+    sums = torch.zeros((height + 1) // 2, (width + 1) // 2, channels, dtype=torch.float32)
+    for row in (0, 1):
+        for col in (0, 1):
+            corner = image[row::2, col::2]  # one short on an odd side
+            sums[: corner.shape[0], : corner.shape[1]] += corner
+    return sums
+
+
+def _upsampling_taps(
+    index: torch.Tensor, coarse_size: int
+) -> tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
+    """Full-resolution indices along one axis -> their two taps in the level above (half the size,
+    rounded up) and the taps' weights, as F.interpolate's 2x bilinear upsampling without corner alignment."""
+    source = (index.double() * 0.5 - 0.25).clamp_min(0.0)
+    low = source.floor().long()
+    high = torch.where(low < coarse_size - 1, low + 1, low)
+    fraction = (source - low).float()
+    return (low, high), (1 - fraction, fraction)
 
 
 def _pull(colour: torch.Tensor, weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -91,19 +166,13 @@ def nearest_chart_texels(chart: torch.Tensor) -> torch.Tensor:
     return torch.from_numpy(flat.reshape(-1)).to(chart.device)
 
 
-def dilate_charts(image: torch.Tensor, nearest_chart: torch.Tensor) -> torch.Tensor:
-    """(S, S, C) image -> a new image in which every texel holds its nearest chart texel's value."""
-    height, width, channels = image.shape
-    return image.reshape(height * width, channels)[nearest_chart].reshape(height, width, channels)
-
-
 @dataclass(frozen=True, eq=False)
 class FillPlan:
     """What filling a bake's textures needs, computed once for all keyframes."""
 
-    known: torch.Tensor  # (S, S) bool texels with a baked value
-    chart: torch.Tensor  # (S, S) bool texels on the UV charts
-    nearest_chart: torch.Tensor  # (S*S,) int64 nearest chart texel of every texel
+    pull_push: PullPushPlan  # over the chart texels
+    gutters: torch.Tensor  # (G,) int64 flat index of the texels off the charts
+    gutter_sources: torch.Tensor  # (G,) int64 flat index of each one's nearest chart texel
 
 
 def plan_texture_fill(known: torch.Tensor, chart: torch.Tensor) -> FillPlan:
@@ -112,9 +181,24 @@ def plan_texture_fill(known: torch.Tensor, chart: torch.Tensor) -> FillPlan:
         raise ValueError(
             f"known and chart must be the same (S, S) shape, got {tuple(known.shape)} and {tuple(chart.shape)}"
         )
-    return FillPlan(known=known & chart, chart=chart, nearest_chart=nearest_chart_texels(chart))
+    gutters = (~chart).reshape(-1).nonzero()[:, 0]
+    return FillPlan(
+        pull_push=plan_pull_push(known, chart),
+        gutters=gutters,
+        gutter_sources=nearest_chart_texels(chart)[gutters],
+    )
+
+
+def fill_texture_in_place(image: torch.Tensor, plan: FillPlan) -> None:
+    """(S, S, C) baked image, 0 wherever not known (as a bake leaves it): unknown chart texels
+    pull-push filled, gutters dilated, in place."""
+    pull_push_in_place(image, plan.pull_push)
+    flat = image.view(-1, image.shape[-1])
+    flat.index_copy_(0, plan.gutters, flat.index_select(0, plan.gutter_sources))
 
 
 def fill_texture(image: torch.Tensor, plan: FillPlan) -> torch.Tensor:
     """(S, S, C) baked image -> a new image: unknown chart texels pull-push filled, gutters dilated."""
-    return dilate_charts(pull_push_fill(image, plan.known, plan.chart), plan.nearest_chart)
+    filled = torch.where(plan.pull_push.known[..., None], image, 0.0)
+    fill_texture_in_place(filled, plan)
+    return filled
