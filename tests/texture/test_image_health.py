@@ -20,6 +20,16 @@ def test_finite_images_pass_and_any_non_finite_value_is_counted():
     assert error.value.fix == "Likely cause: the decoder overflowed."
 
 
+def test_huge_finite_values_whose_sum_overflows_are_not_refused():
+    refuse_non_finite(torch.full((2, 4, 4, 3), 3e38), "images", "unused")
+
+
+def test_one_colour_looks_at_every_pixel_when_a_sample_of_them_agrees():
+    images = torch.full((4, 100, 100, 3), 0.25)  # 40000 pixels, every ninth one sampled
+    images[1, 7, 3, 2] = 0.75  # not among them
+    assert one_colour(images) is None
+
+
 def test_one_colour_is_within_one_8_bit_step():
     flat = torch.full((3, 5, 5, 3), 0.5)
     assert one_colour(flat) == (0.5, 0.5, 0.5)

@@ -16,10 +16,15 @@ from ..errors import Tex4DInputError
 
 LOG = logging.getLogger(__name__)
 ONE_COLOUR_TOLERANCE = 1.0 / 255.0  # below one 8-bit step: the same colour once saved
+ONE_COLOUR_SAMPLE = 4096  # pixels looked at before the whole batch
 
 
 def refuse_non_finite(images: torch.Tensor, input_name: str, likely_cause: str) -> None:
     """Tex4DInputError when any value of `images` is NaN or infinite."""
+    # A NaN or an infinity makes the sum NaN or infinite: one reduction clears a good batch, without a
+    # mask of its size. (Finite values whose sum overflows fall through to the count, which finds none.)
+    if bool(torch.isfinite(torch.sum(images, dtype=torch.float32))):
+        return
     finite = torch.isfinite(images)
     if bool(finite.all()):
         return
@@ -35,6 +40,10 @@ def one_colour(images: torch.Tensor) -> tuple[float, ...] | None:
     """The colour of a batch (..., C) whose every pixel has it (within one 8-bit step), else None."""
     pixels = images.detach().reshape(-1, images.shape[-1]).float()
     if pixels.shape[0] == 0:
+        return None
+    # A batch that is not one colour nearly always shows it in a sparse sample of its pixels already.
+    sample = pixels[:: max(1, pixels.shape[0] // ONE_COLOUR_SAMPLE)]
+    if bool(((sample.amax(0) - sample.amin(0)) > ONE_COLOUR_TOLERANCE).any()):
         return None
     low, high = pixels.amin(0), pixels.amax(0)
     if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
