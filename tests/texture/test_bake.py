@@ -3,7 +3,9 @@ import math
 import pytest
 import torch
 
+from tests.devices import DEVICES, DeviceHost
 from tests.uv_test_meshes import latlong_sphere
+from tex4d_core.texture import bake
 from tex4d_core.errors import Tex4DInputError, Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
 from tex4d_core.mesh.mesh_sequence import MeshSequence
@@ -12,7 +14,9 @@ from tex4d_core.texture.bake import (
     COVERAGE_FILLED,
     COVERAGE_SEEN,
     bake_keyframe_textures,
+    borrow_from_nearest_keyframes,
     nearest_seen_keyframe,
+    progress_preview,
 )
 from tex4d_core.uv.uv_raster import rasterize_uv_layout
 from tex4d_core.views import Views
@@ -251,3 +255,53 @@ def test_interruption_stops_the_bake():
     views, images = _small_case()
     with use_host(_RecordingHost(stop_after=1)), pytest.raises(Tex4DInterrupted):
         bake_keyframe_textures(views, images, 16)
+
+
+def test_borrowing_in_chunks_of_texels_gives_every_keyframe_its_nearest_seen_value(monkeypatch):
+    """The nearest-keyframe search goes a few texels at a time (here 2 per chunk of 7 entries); every
+    unseen texel must still get the value of the keyframe nearest in time that saw it."""
+    monkeypatch.setattr(bake, "BORROW_CHUNK_ENTRIES", 7)
+    generator = torch.Generator().manual_seed(3)
+    frames = torch.tensor([0, 3, 4, 9])
+    flat_size, texels = 40, torch.tensor([1, 2, 5, 8, 13, 21, 22, 30, 34, 39])
+    seen = torch.rand(4, texels.numel(), generator=generator) > 0.5
+    seen[:, 0] = False  # seen by no keyframe: left alone
+    textures = torch.zeros(4, flat_size, 3)
+    coverage = torch.full((4, flat_size), COVERAGE_FILLED)
+    for k in range(4):
+        textures[k, texels[seen[k]]] = torch.rand(int(seen[k].sum()), 3, generator=generator)
+        coverage[k, texels[seen[k]]] = COVERAGE_SEEN
+    before = textures.clone()
+
+    borrow_from_nearest_keyframes(textures, coverage, seen, frames, texels)
+
+    source = nearest_seen_keyframe(seen, frames)
+    for k in range(4):
+        for column, texel in enumerate(texels.tolist()):
+            if seen[k, column]:
+                assert coverage[k, texel] == COVERAGE_SEEN and torch.equal(textures[k, texel], before[k, texel])
+            elif source[k, column] >= 0:
+                assert coverage[k, texel] == COVERAGE_BORROWED
+                assert torch.equal(textures[k, texel], before[int(source[k, column]), texel])
+            else:
+                assert coverage[k, texel] == COVERAGE_FILLED and not bool(textures[k, texel].any())
+
+
+def test_progress_previews_are_at_most_512_texels_high():
+    texture, coverage = torch.rand(1030 * 1030, 3), torch.rand(1030 * 1030)
+    preview = progress_preview(texture, coverage, 1030)
+    assert preview.shape == (344, 688, 3)  # every third texel
+    assert torch.equal(preview[1, 2], texture.view(1030, 1030, 3)[3, 6])
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_bake_gives_the_same_textures_on_the_hosts_device(device):
+    """On the CPU the compiled gather runs, on another device the torch path, on the device."""
+    mesh = latlong_sphere(segments=32, rings=16)
+    views, full = _views(mesh, framed_rig(mesh.vertices), [0], 96)
+    images = _paint(full, _smooth_colour)
+    expected, expected_coverage = bake_keyframe_textures(views, images, 64)
+    with use_host(DeviceHost(device)):
+        textures, coverage = bake_keyframe_textures(views, images.to(device), 64)
+    assert textures.device.type == "cpu" and torch.equal(coverage, expected_coverage)
+    torch.testing.assert_close(textures, expected, rtol=0, atol=1e-4)

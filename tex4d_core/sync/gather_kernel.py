@@ -418,6 +418,7 @@ def gather_keyframe(
     if texels.size:
         unblocked = ~rays_blocked(points, pair_views, depths)
         texels, pair_views = texels[unblocked], pair_views[unblocked]
+    if texels.size:
         starts = _texel_runs(texels, _RUNS)
         _add_pairs_kernel(starts, texels, pair_views, *surface, cameras, parameters, *views, values, weight)
     _normalise_kernel(values, weight)

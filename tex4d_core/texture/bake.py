@@ -1,9 +1,10 @@
 """Bake decoded RGB views into one UV texture per keyframe.
 
 For each keyframe, every chart texel visible in some view (depth-tested against the rendered
-G-buffer, ray-tested where a tap sees something in front, so nothing is painted through an
-occluder) gets the cos^alpha-weighted mean of its bilinear samples in those views (paper Eq. 3
-at RGB resolution, via sync.gather_keyframe_views). A texel that no view of keyframe
+G-buffer, ray-tested where a tap sees something in front of its face, so nothing is painted
+through an occluder) gets the cos^alpha-weighted mean of its bilinear samples in those views
+(paper Eq. 3 at RGB resolution, via sync.KeyframeGather: compiled loops on the CPU, torch on the
+host's other devices). A texel that no view of keyframe
 k sees takes its value from the nearest keyframe in time that saw it (the earlier one on a
 tie). Texels no keyframe saw are pull-push filled from the charts around them, and the gutters
 take the colour of the nearest chart texel (tex4d_core.texture_fill).
@@ -14,11 +15,13 @@ The coverage mask tells which is which, per keyframe and texel:
     COVERAGE_FILLED (0.0)    pull-push filled, or gutter off the charts
 
 The progress previews show each finished keyframe texture with its coverage to its right
-(`beside_coverage`), the picture a node shows of the bake.
+(`beside_coverage`, every few texels), the picture a node shows of the bake.
 
-Memory: keyframes are gathered one at a time, and nothing of a gather is kept. The baked values go straight
-into the output textures, whose seen texels are never written again, so the nearest-keyframe
-fill reads them there: beyond the output, only the (K, T) seen masks are kept.
+Memory: keyframes are gathered one at a time, and nothing of a gather is kept. The baked values go
+straight into the output textures, whose seen texels are never written again, so the
+nearest-keyframe fill reads them there, a chunk of texels at a time, and the pull-push and gutter
+fill then writes each texture in place: beyond the output, only the (K, T) seen masks and what one
+keyframe needs are kept.
 """
 
 from __future__ import annotations
@@ -28,21 +31,30 @@ import torch
 from .. import host_hooks
 from ..errors import Tex4DInputError
 from ..memory_guard import check_memory
-from ..sync import gather_keyframe_views
+from ..sync import KeyframeGather
 from ..uv import TexelLayout, rasterize_uv_layout
 from ..views import Views
-from .texture_fill import fill_texture, plan_texture_fill
+from .texture_fill import fill_texture_in_place, plan_texture_fill
 
 COVERAGE_SEEN = 1.0
 COVERAGE_BORROWED = 0.5
 COVERAGE_FILLED = 0.0
+# (keyframe, texel) entries per chunk of the nearest-keyframe search: its int16 and int64 tables stay ~70 MB.
+BORROW_CHUNK_ENTRIES = 1 << 21
+# The progress previews are at most this many texels high (ComfyUI shows them at 512 pixels).
+PROGRESS_PREVIEW_SIDE = 512
 
-# Per keyframe and texel: the RGB texture and coverage (float32), the seen mask, and the nearest-
-# keyframe search (int16 running max/min, int64 frame gaps; calibrated with benchmarks/memory_estimates.py).
-# Per texel once: the layout (lookup, texel index, face, barycentrics) and the fill plan. Per view
-# pixel of one keyframe: colour and depth.
-BAKE_BYTES_PER_KEYFRAME_TEXEL = 12 + 4 + 1 + 2 * 2 + 19
-LAYOUT_BYTES_PER_TEXEL = 8 + 8 + 8 + 12 + 16
+# Per keyframe and texel: the RGB texture and coverage (float32) and the seen mask. Per texel once:
+# the layout (lookup, texel index, face, barycentrics), the gather's corners and one keyframe's
+# gather (values, weight, suspect flags); the fill plan's gutters take the place of the gather's
+# temporaries. Once: numba and the compiled gather (121 MB, loaded by the first CPU bake of a
+# process) and a chunk of the nearest-keyframe search (32 bytes an entry). Per view pixel of one
+# keyframe: the torch path's copy of colour and depth (the CPU kernel reads the views in place).
+# Calibrated with benchmarks/memory_estimates.py.
+BAKE_BYTES_PER_KEYFRAME_TEXEL = 12 + 4 + 1
+LAYOUT_BYTES_PER_TEXEL = 8 + 8 + 8 + 12 + 12 + 17
+COMPILED_GATHER_BYTES = 121 << 20
+BORROW_CHUNK_BYTES = BORROW_CHUNK_ENTRIES * 32
 GATHER_BYTES_PER_PIXEL = 4 * 4 * 2
 
 
@@ -50,7 +62,9 @@ def bake_peak_bytes(views: Views, texture_size: int) -> int:
     """Peak bytes of bake_keyframe_textures for these views at this texture size."""
     texels = texture_size * texture_size
     per_texel = views.num_keyframes * BAKE_BYTES_PER_KEYFRAME_TEXEL + LAYOUT_BYTES_PER_TEXEL
-    return texels * per_texel + views.num_views * views.rgb.image_size**2 * GATHER_BYTES_PER_PIXEL
+    pixels = views.num_views * views.rgb.image_size**2
+    once = COMPILED_GATHER_BYTES + BORROW_CHUNK_BYTES
+    return texels * per_texel + once + pixels * GATHER_BYTES_PER_PIXEL
 
 
 def bake_keyframe_textures(
@@ -79,40 +93,62 @@ def bake_keyframe_textures(
     textures = torch.zeros(num_keyframes, size * size, 3, dtype=torch.float32)
     coverage = torch.full((num_keyframes, size * size), COVERAGE_FILLED, dtype=torch.float32)
     seen = torch.zeros(num_keyframes, layout.num_texels, dtype=torch.bool)
+    gather = KeyframeGather(views.rig, layout)
     with host_hooks.progress(2 * num_keyframes, "Baking UV textures") as progress:
         for k in range(num_keyframes):
             host_hooks.check_interrupted()
-            values, weight = gather_keyframe_views(
-                views.rig,
-                layout,
+            values, weight = gather(
                 views.mesh.vertices[int(views.keyframes[k])],
-                images[k::num_keyframes].cpu(),
+                images[k::num_keyframes],
                 views.rgb.mask[:, k],
                 views.rgb.depth[:, k],
                 alpha,
             )
             seen[k] = weight > 0
-            textures[k, texels[seen[k]]] = values[seen[k]].clamp(0.0, 1.0)
-            coverage[k, texels[seen[k]]] = COVERAGE_SEEN
+            # Unseen texels have value 0, which they hold already.
+            textures[k].index_copy_(0, texels, values.clamp_(0.0, 1.0))
+            coverage[k].index_copy_(0, texels, torch.where(seen[k], COVERAGE_SEEN, COVERAGE_FILLED))
             progress.update(k + 1)
 
-        source = nearest_seen_keyframe(seen, views.keyframes)
+        borrow_from_nearest_keyframes(textures, coverage, seen, views.keyframes, texels)
         known = torch.zeros(size * size, dtype=torch.bool)
         known[texels] = seen.any(dim=0)
         chart = layout.lookup >= 0
         plan = plan_texture_fill(known.reshape(size, size), chart.reshape(size, size))
         for k in range(num_keyframes):
             host_hooks.check_interrupted()
-            borrow = (~seen[k]) & (source[k] >= 0)
-            borrowed_texels = texels[borrow]
-            textures[k, borrowed_texels] = textures[source[k][borrow].long(), borrowed_texels]
-            coverage[k, borrowed_texels] = COVERAGE_BORROWED
-            textures[k] = fill_texture(textures[k].reshape(size, size, 3), plan).reshape(size * size, 3)
-            progress.update(
-                num_keyframes + k + 1,
-                beside_coverage(textures[k].reshape(size, size, 3), coverage[k].reshape(size, size)),
-            )
+            fill_texture_in_place(textures[k].view(size, size, 3), plan)
+            progress.update(num_keyframes + k + 1, progress_preview(textures[k], coverage[k], size))
     return textures.reshape(num_keyframes, size, size, 3), coverage.reshape(num_keyframes, size, size)
+
+
+def borrow_from_nearest_keyframes(
+    textures: torch.Tensor, coverage: torch.Tensor, seen: torch.Tensor, frames: torch.Tensor, texels: torch.Tensor
+) -> None:
+    """Every chart texel that keyframe k did not see but another did takes, in textures (K, S*S, 3),
+    the value of the keyframe nearest in time that saw it (nearest_seen_keyframe), and
+    COVERAGE_BORROWED in coverage (K, S*S). seen (K, T) are the keyframes' seen masks of the chart
+    texels `texels` (T,) (flat indices). Only the texels seen by some keyframes but not all need it,
+    and they go in chunks, so the search holds a few MB however many keyframes there are."""
+    num_keyframes, flat_size = textures.shape[0], textures.shape[1]
+    flat_textures, flat_coverage = textures.view(-1, textures.shape[-1]), coverage.view(-1)
+    partly_seen = (seen.any(dim=0) & ~seen.all(dim=0)).nonzero()[:, 0]
+    for chunk in partly_seen.split(max(1, BORROW_CHUNK_ENTRIES // num_keyframes)):
+        host_hooks.check_interrupted()
+        chunk_seen = seen[:, chunk]
+        source = nearest_seen_keyframe(chunk_seen, frames)
+        keyframe, column = (~chunk_seen).nonzero(as_tuple=True)
+        texel = texels[chunk[column]]
+        borrower = keyframe * flat_size + texel
+        flat_textures[borrower] = flat_textures[source[keyframe, column].long() * flat_size + texel]
+        flat_coverage[borrower] = COVERAGE_BORROWED
+
+
+def progress_preview(texture: torch.Tensor, coverage: torch.Tensor, size: int) -> torch.Tensor:
+    """A keyframe's flat (S*S, 3) texture beside its (S*S,) coverage, every few texels so that it is
+    at most PROGRESS_PREVIEW_SIDE high."""
+    step = -(-size // PROGRESS_PREVIEW_SIDE)
+    return beside_coverage(texture.view(size, size, 3)[::step, ::step], coverage.view(size, size)[::step, ::step])
 
 
 def beside_coverage(texture: torch.Tensor, coverage: torch.Tensor) -> torch.Tensor:
