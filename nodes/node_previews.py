@@ -56,5 +56,9 @@ def texture_sequence_preview(sequence: TextureSequence, fps: float) -> dict:
 def baked_textures_preview(textures: torch.Tensor, coverage: torch.Tensor) -> dict:
     """Each keyframe's texture with its coverage mask (grey levels) to its right, keyframe after keyframe."""
     stride = math.ceil(textures.shape[0] / MAX_PREVIEW_FRAMES)
-    frames = [beside_coverage(texture, mask) for texture, mask in zip(textures[::stride], coverage[::stride])]
+    # Each side scaled down before they are put together: the full-size pair would be twice the texture.
+    frames = [
+        beside_coverage(_preview_sized(texture), _preview_sized(mask[..., None])[..., 0])
+        for texture, mask in zip(textures[::stride], coverage[::stride])
+    ]
     return animated_preview(frames, KEYFRAME_PREVIEW_FPS)
