@@ -5,10 +5,10 @@ import torch
 
 from tests.devices import DEVICES, DeviceHost
 from tests.uv_test_meshes import latlong_sphere
-from tex4d_core.texture import bake
 from tex4d_core.errors import Tex4DInputError, Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
 from tex4d_core.mesh.mesh_sequence import MeshSequence
+from tex4d_core.texture import bake
 from tex4d_core.texture.bake import (
     COVERAGE_BORROWED,
     COVERAGE_FILLED,

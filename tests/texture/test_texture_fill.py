@@ -150,3 +150,13 @@ def test_the_planned_fill_in_place_writes_what_the_dense_pyramid_gives(size):
 
     torch.testing.assert_close(filled, expected, rtol=0, atol=1e-6)  # float32 sums in another order
     assert torch.equal(filled[known], image[known])
+
+
+@pytest.mark.parametrize("height, width", [(1, 2), (2, 2), (3, 2), (5, 6), (7, 7)])
+def test_pull_push_of_tiny_images_writes_what_the_dense_pyramid_gives(height, width):
+    generator = torch.Generator().manual_seed(height * 10 + width)
+    known = torch.zeros(height, width, dtype=torch.bool)
+    known.view(-1)[torch.randperm(height * width, generator=generator)[: max(1, height * width // 3)]] = True
+    image = torch.rand(height, width, 3, generator=generator)
+    region = torch.ones_like(known)
+    torch.testing.assert_close(pull_push_fill(image, known), _dense_pull_push(image, known, region), rtol=0, atol=1e-6)

@@ -12,11 +12,12 @@ Two steps:
    mip-mapping never mix in a background colour.
 
 The masks of a bake are the same for all its keyframes, so everything that depends only on them is
-planned once (`plan_texture_fill`): the pyramid's first level of weights, the unknown chart texels
-(the only full-resolution texels that the push writes) with their four taps in that level, and each
-gutter texel's nearest chart texel. Filling a keyframe in place (`fill_texture_in_place`) then reads
-the full-resolution texture once, for the first pull level, and writes only the unknown chart texels
-and the gutters: no full-size temporaries.
+planned once (`plan_texture_fill`): the pyramid's weights, the unknown chart texels (the targets,
+the only full-resolution texels the push writes) with the first level's texels their bilinear taps
+read, and each gutter texel's nearest chart texel. Filling a keyframe in place
+(`fill_texture_in_place`) then reads the full-resolution texture once, for the first pull level,
+pushes down to the second level everywhere and below it only where the targets read, and writes
+only the targets and the gutters: no full-size temporaries.
 """
 
 from __future__ import annotations
@@ -37,30 +38,40 @@ class PullPushPlan:
 
     known: torch.Tensor  # (H, W) bool known texels inside the region
     targets: torch.Tensor  # (P,) int64 flat index of the region's texels that are not known
-    target_taps: torch.Tensor  # (P, 4) int64 flat index of each target's bilinear taps in the first level
-    target_tap_weights: torch.Tensor  # (P, 4) float32
-    first_weight_sum: torch.Tensor  # (h, w) float32 known texels under each first-level texel
-
-    @property
-    def first_level_size(self) -> tuple[int, int]:
-        return int(self.first_weight_sum.shape[0]), int(self.first_weight_sum.shape[1])
+    # Per pyramid level from the first (half the image's size) up to 1x1: its (1, 1, h, w) weights
+    # (clamped to 1) and the sums of the weights below them (clamped away from 0, the divisors).
+    levels: tuple[tuple[torch.Tensor, torch.Tensor], ...]
+    # The push below the second level only where the targets read it: the first level's texels
+    # that the targets' bilinear taps read (flat), their taps in the second level, and the targets'
+    # taps among them; taps (n, 4) in the order top left, top right, bottom left, bottom right.
+    first_read: torch.Tensor  # (Q,) int64
+    first_read_taps: tuple[torch.Tensor, torch.Tensor]  # (Q, 4) int64 flat in the second level, (Q, 4) weights
+    target_taps: tuple[torch.Tensor, torch.Tensor]  # (P, 4) int64 positions in first_read, (P, 4) weights
 
 
 def plan_pull_push(known: torch.Tensor, region: torch.Tensor | None = None) -> PullPushPlan:
     """Plan pull-push filling of the texels of `region` (default: all) that are not `known`, (H, W) bool."""
     region = torch.ones_like(known, dtype=torch.bool) if region is None else region.bool()
     known = known.bool() & region
-    height, width = known.shape
+    width = known.shape[1]
     targets = (region & ~known).reshape(-1).nonzero()[:, 0]
-    first_weight_sum = _first_level_sums(known[..., None].float())[..., 0]
-    rows, row_weights = _upsampling_taps(targets // width, first_weight_sum.shape[0])
-    cols, col_weights = _upsampling_taps(targets % width, first_weight_sum.shape[1])
-    first_width = first_weight_sum.shape[1]
-    # Taps and weights in the order (top left, top right, bottom left, bottom right).
-    taps = torch.stack([row * first_width + col for row in rows for col in cols], -1)
-    weights = torch.stack([along_rows * along_cols for along_rows in row_weights for along_cols in col_weights], -1)
+    weight_sum = _first_level_sums(known[..., None].float()).permute(2, 0, 1)[None]
+    levels = [(weight_sum.clamp(max=1.0), weight_sum.clamp_min(1e-12))]
+    while max(weight_sum.shape[-2:]) > 1:
+        weight_sum = F.avg_pool2d(_padded_to_even(levels[-1][0]), 2, divisor_override=1)
+        levels.append((weight_sum.clamp(max=1.0), weight_sum.clamp_min(1e-12)))
+    first_size = levels[0][0].shape[-2:]
+    taps, weights = _upsampling_taps(targets // width, targets % width, first_size)
+    first_read, positions = torch.unique(taps, return_inverse=True)
+    second_size = levels[1][0].shape[-2:] if len(levels) > 1 else first_size
+    first_read_taps = _upsampling_taps(first_read // first_size[1], first_read % first_size[1], second_size)
     return PullPushPlan(
-        known=known, targets=targets, target_taps=taps, target_tap_weights=weights, first_weight_sum=first_weight_sum
+        known=known,
+        targets=targets,
+        levels=tuple(levels),
+        first_read=first_read,
+        first_read_taps=first_read_taps,
+        target_taps=(positions, weights),
     )
 
 
@@ -75,23 +86,30 @@ def pull_push_in_place(image: torch.Tensor, plan: PullPushPlan) -> None:
     if plan.targets.numel() == 0:
         return
     flat = image.view(-1, image.shape[-1])
-    if not bool(plan.first_weight_sum.any()):
+    if not bool(plan.levels[-1][0].any()):  # the 1x1 level's weight: 0 where nothing is known
         flat[plan.targets] = NOTHING_KNOWN_COLOUR
         return
-    weight_sum = plan.first_weight_sum[None, None]
-    colour = _first_level_sums(image).permute(2, 0, 1)[None] / weight_sum.clamp_min(1e-12)
-    pyramid = [(colour, weight_sum.clamp(max=1.0))]
-    while max(colour.shape[-2:]) > 1:
-        colour, weight = _pull(*pyramid[-1])
-        pyramid.append((colour, weight))
+    # Pull: each level is the weighted mean of the one below (the first: of the known texels).
+    colour = _first_level_sums(image).permute(2, 0, 1).contiguous()[None] / plan.levels[0][1]
+    pyramid = [colour]
+    for (weight, _), (_, divisor) in zip(plan.levels[:-1], plan.levels[1:]):
+        pyramid.append(F.avg_pool2d(_padded_to_even(pyramid[-1] * weight), 2, divisor_override=1) / divisor)
+    # Push: from the 1x1 level (the mean of all known texels) down to the second level everywhere,
+    # then to the first level and the full resolution only where the targets read them.
+    first = pyramid[0][0].flatten(1)[:, plan.first_read]
+    if len(pyramid) > 1:
+        filled = pyramid[-1]
+        for colour, (weight, _) in zip(reversed(pyramid[1:-1]), reversed(plan.levels[1:-1])):
+            filled = torch.lerp(_upsample(filled, colour.shape[-2:]), colour, weight)  # `colour` where weight is 1
+        first_weight = plan.levels[0][0][0].flatten(1)[:, plan.first_read]
+        first = torch.lerp(_sampled(filled[0].flatten(1), *plan.first_read_taps), first, first_weight)
+    flat[plan.targets] = _sampled(first, *plan.target_taps).t().to(image.dtype)
 
-    filled = pyramid[-1][0]  # the 1x1 level: the mean of all known texels
-    for colour, weight in reversed(pyramid[:-1]):
-        filled = torch.lerp(_upsample(filled, colour.shape[-2:]), colour, weight)  # exactly `colour` where weight is 1
-    # At full resolution only the targets change: each takes the bilinear upsampling of the first level.
-    first = filled[0].flatten(1)
-    taps = first[:, plan.target_taps.reshape(-1)].view(image.shape[-1], -1, 4)
-    flat[plan.targets] = (taps * plan.target_tap_weights).sum(-1).t().to(image.dtype)
+
+def _sampled(table: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """(C, n) texel values -> (C, m): the sums of the values at the taps (m, 4) times their weights (m, 4)."""
+    values = table[:, taps.reshape(-1)].view(table.shape[0], -1, 4)
+    return (values * weights).sum(-1)
 
 
 def pull_push_fill(image: torch.Tensor, known: torch.Tensor, region: torch.Tensor | None = None) -> torch.Tensor:
@@ -120,11 +138,23 @@ def _first_level_sums(image: torch.Tensor) -> torch.Tensor:
     return sums
 
 
-def _upsampling_taps(
+def _upsampling_taps(rows: torch.Tensor, cols: torch.Tensor, coarse_size) -> tuple[torch.Tensor, torch.Tensor]:
+    """Texels (rows, cols) of a level -> the flat indices (n, 4) of their bilinear taps in the level
+    above (of `coarse_size`, half the size rounded up) and the taps' weights (n, 4), as
+    F.interpolate's 2x bilinear upsampling without corner alignment; order top left, top right,
+    bottom left, bottom right."""
+    (top, bottom), (upper, lower) = _axis_taps(rows, coarse_size[0])
+    (left, right), (west, east) = _axis_taps(cols, coarse_size[1])
+    width = coarse_size[1]
+    taps = torch.stack([top * width + left, top * width + right, bottom * width + left, bottom * width + right], -1)
+    weights = torch.stack([upper * west, upper * east, lower * west, lower * east], -1)
+    return taps, weights
+
+
+def _axis_taps(
     index: torch.Tensor, coarse_size: int
 ) -> tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
-    """Full-resolution indices along one axis -> their two taps in the level above (half the size,
-    rounded up) and the taps' weights, as F.interpolate's 2x bilinear upsampling without corner alignment."""
+    """Indices along one axis -> their two taps in the level above and the taps' weights."""
     source = (index.double() * 0.5 - 0.25).clamp_min(0.0)
     low = source.floor().long()
     high = torch.where(low < coarse_size - 1, low + 1, low)
@@ -132,17 +162,10 @@ def _upsampling_taps(
     return (low, high), (1 - fraction, fraction)
 
 
-def _pull(colour: torch.Tensor, weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """One level up: 2x2 weighted means (odd sides padded with zero weight), weights summed and clamped to 1."""
-    height, width = colour.shape[-2:]
-    weighted = colour * weight
-    if height % 2 or width % 2:
-        padding = (0, width % 2, 0, height % 2)
-        weighted, weight = F.pad(weighted, padding), F.pad(weight, padding)
-    weighted_sum = F.avg_pool2d(weighted, 2, divisor_override=1)
-    weight_sum = F.avg_pool2d(weight, 2, divisor_override=1)
-    mean = weighted_sum / weight_sum.clamp_min(1e-12)
-    return mean, weight_sum.clamp(max=1.0)
+def _padded_to_even(level: torch.Tensor) -> torch.Tensor:
+    """(1, C, h, w) padded with zeros (zero weight) to even sides, for a 2x2 pull."""
+    height, width = level.shape[-2:]
+    return F.pad(level, (0, width % 2, 0, height % 2)) if height % 2 or width % 2 else level
 
 
 def _upsample(coarse: torch.Tensor, size: torch.Size) -> torch.Tensor:
