@@ -63,9 +63,13 @@ class KeyframeGather:
         self.device = torch.device(host_hooks.torch_device() if device is None else device)
         self.kernel = _compiled_gather() if use_kernel and self.device.type == "cpu" else None
         if self.kernel is not None:
-            # What depends only on the atlas: each texel's face corners and barycentrics.
-            self.corners = layout.faces.index_select(0, layout.face_ids).to(torch.int32).numpy()
-            self.barycentrics = _contiguous(layout.barycentrics)
+            # What depends only on the atlas: each texel's face corners, barycentrics and face, the faces.
+            self.atlas = (
+                layout.faces.index_select(0, layout.face_ids).to(torch.int32).numpy(),
+                _contiguous(layout.barycentrics),
+                layout.face_ids.to(torch.int32).numpy(),
+                layout.faces.to(torch.int32).numpy(),
+            )
         else:
             self.device_layout = dataclasses.replace(
                 layout,
@@ -90,7 +94,7 @@ class KeyframeGather:
         occlusion = occlusion_tolerance(vertices)
         rays = _OcclusionRays(self.rig, vertices, self.layout.faces, occlusion)
         vertex_normals = self.layout.welded_vertex_normals(vertices)
-        surface = (self.corners, self.barycentrics, _contiguous(vertices), _contiguous(vertex_normals))
+        frame = (_contiguous(vertices), _contiguous(vertex_normals))
         # The views are read where they are, without a copy (strided views of the IMAGE batch are fine).
         views = (
             images.detach().cpu().float().numpy(),
@@ -103,7 +107,7 @@ class KeyframeGather:
                 torch.from_numpy(points), torch.from_numpy(pair_views), torch.from_numpy(depths)
             ).numpy()
 
-        values, weight = gather_keyframe(self.rig, surface, views, occlusion, alpha, rays_blocked)
+        values, weight = gather_keyframe(self.rig, self.atlas, frame, views, occlusion, alpha, rays_blocked)
         self.rays_cast += rays.cast
         return torch.from_numpy(values), torch.from_numpy(weight)
 
@@ -119,14 +123,13 @@ class KeyframeGather:
         occlusion = occlusion_tolerance(vertices)
         rays = _OcclusionRays(rig, vertices, layout.faces.cpu(), occlusion)
         on_device = vertices.to(device)
+        face_normals = facing_face_normals(on_device, layout.faces, vertex_normals)
         values = torch.zeros(layout.num_texels, channels, device=device)
         weight = torch.zeros(layout.num_texels, device=device)
         for texels in torch.arange(layout.num_texels, device=device).split(TEXELS_PER_BATCH):
             points = layout.positions(on_device, texels)
             normals = layout.normals(on_device, texels, vertex_normals)
-            face_normals = facing_face_normals(
-                on_device, layout.faces, layout.face_ids.index_select(0, texels), normals
-            )
+            texel_face_normals = face_normals.index_select(0, layout.face_ids.index_select(0, texels))
             xy, point_depth, cosine = project_to_views(rig, points, normals, size)
             # Pairs in view-major order: consecutive taps read the same view's image, which stays in cache.
             pair = in_view(xy, point_depth, cosine, size).t().reshape(-1).nonzero()[:, 0]  # flat (view, texel)
@@ -147,7 +150,7 @@ class KeyframeGather:
             seen = total > 0
             # Only a tap pixel that sees a surface in front of the texel's own face may show an occluder.
             in_front = in_front_of_face(
-                rig, face_normals.index_select(0, row), view, xy, point_depth, tap_depth, occlusion, size
+                rig, texel_face_normals.index_select(0, row), view, xy, point_depth, tap_depth, occlusion, size
             )
             suspect = (seen & in_front.any(-1)).nonzero()[:, 0]
             if suspect.numel():

@@ -30,6 +30,11 @@ from .view_taps import MAX_SLOPE, TAP_DEPTH_FOOTPRINTS, pixel_footprint
 _ZERO, _ONE, _HALF = np.float32(0.0), np.float32(1.0), np.float32(0.5)
 # Columns of a view's row in the camera table: world-to-camera rotation (row-major), rotation @ centre, centre.
 _ROTATION, _OFFSET, _CENTRE, _CAMERA_COLUMNS = 0, 9, 12, 15
+# Columns of a face's row per view in the face table: its plane's slopes, its normal's camera z, culled.
+_SLOPE_X, _SLOPE_Y, _NORMAL_Z, _CULLED, _FACE_COLUMNS = range(5)
+# A face is culled in a view where every corner normal makes a cosine below -this with the view's
+# direction to every corner: its texels' cosines are then negative, whatever float32 rounding does.
+_CULL_MARGIN = np.float32(1e-4)
 # Entries of the parameter vector.
 _SCALE, _PIXEL_WIDTH, _FOOTPRINTS, _MAX_SLOPE, _OCCLUSION, _ALPHA, _PERSPECTIVE, _PARAMETERS = range(8)
 # Pair outcomes of _add_pair.
@@ -77,27 +82,16 @@ def _unit_normal(texel, corners, barycentrics, vertices, vertex_normals):
 
 
 @_inlined
-def _face_normal(texel, corners, vertices, normal):
-    """The (unnormalised) normal of the texel's flat face, on the side of its smooth normal."""
-    a, b, c = corners[texel, 0], corners[texel, 1], corners[texel, 2]
-    ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
-    vx, vy, vz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
-    x, y, z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    if x * normal[0] + y * normal[1] + z * normal[2] < 0:
-        return -x, -y, -z
-    return x, y, z
+def _rotated(cameras, view, axis, x, y, z):
+    """Component `axis` (0 right, 1 down, 2 forward) of the world vector (x, y, z) in view `view`'s camera."""
+    row = _ROTATION + 3 * axis
+    return x * cameras[view, row] + y * cameras[view, row + 1] + z * cameras[view, row + 2]
 
 
 @_inlined
 def _camera_axis(cameras, view, axis, px, py, pz):
     """Camera coordinate `axis` (0 right, 1 down, 2 depth) of a world point in view `view`."""
-    row = _ROTATION + 3 * axis
-    return (
-        px * cameras[view, row]
-        + py * cameras[view, row + 1]
-        + pz * cameras[view, row + 2]
-        - cameras[view, _OFFSET + axis]
-    )
+    return _rotated(cameras, view, axis, px, py, pz) - cameras[view, _OFFSET + axis]
 
 
 @_inlined
@@ -123,15 +117,6 @@ def _power(base, exponent):
 
 
 @_inlined
-def _tap_depth(view, row, col, mask, depth_image):
-    """The depth a bilinear tap pixel sees; inf outside the image and on the background."""
-    size = depth_image.shape[1]
-    if row < 0 or col < 0 or row >= size or col >= size or not mask[view, row, col]:
-        return np.float32(np.inf)
-    return depth_image[view, row, col]
-
-
-@_inlined
 def _in_front_of_face(tap_depth, step_x, step_y, depth, plane, occlusion, perspective):
     """view_taps.in_front_of_face for one tap (step_x, step_y) pixels from the point's projection,
     the perspective case multiplied out by its negative denominator as there."""
@@ -146,18 +131,13 @@ def _in_front_of_face(tap_depth, step_x, step_y, depth, plane, occlusion, perspe
 
 
 @_inlined
-def _face_plane(cameras, view, normal, x, y, half, scale, perspective, parameters):
+def _face_plane(face_views, face, view, x, y, half, perspective):
     """The plane of the point's face in view `view` as in view_taps.in_front_of_face: (slope_x, slope_y, facing)."""
-    nx, ny, nz = normal
-    row = _ROTATION
-    camera_nx = nx * cameras[view, row] + ny * cameras[view, row + 1] + nz * cameras[view, row + 2]
-    camera_ny = nx * cameras[view, row + 3] + ny * cameras[view, row + 4] + nz * cameras[view, row + 5]
-    camera_nz = nx * cameras[view, row + 6] + ny * cameras[view, row + 7] + nz * cameras[view, row + 8]
+    slope_x, slope_y = face_views[face, view, _SLOPE_X], face_views[face, view, _SLOPE_Y]
+    camera_nz = face_views[face, view, _NORMAL_Z]
     if perspective:
-        slope_x, slope_y = camera_nx / scale, camera_ny / scale
         return slope_x, slope_y, slope_x * (x - half) + slope_y * (y - half) + camera_nz
-    width = parameters[_PIXEL_WIDTH]
-    return camera_nx * width / camera_nz, camera_ny * width / camera_nz, camera_nz
+    return slope_x, slope_y, camera_nz
 
 
 @_inlined
@@ -166,21 +146,23 @@ def _add_pair(
     view,
     point,
     normal,
-    face_normal,
+    face,
+    face_views,
     cameras,
     parameters,
     images,
-    mask,
-    depth_image,
+    surface_depth,
     accept_suspect,
     values,
     weight,
 ):
     """Tests the pair (texel, view) as the torch path does and adds its weighted sample to values and
     weight, unless it is unseen (_UNSEEN) or, without accept_suspect, suspect (_SUSPECT)."""
-    size = depth_image.shape[1]
+    size = images.shape[1]
     half = np.float32(size / 2)
     scale = parameters[_SCALE]
+    if face_views[face, view, _CULLED] > 0:  # every point of the face faces away from this view
+        return _UNSEEN
     px, py, pz = point
     nx, ny, nz = normal
     depth = _camera_axis(cameras, view, 2, px, py, pz)
@@ -222,10 +204,9 @@ def _add_pair(
     # view_taps.tap_depth_tolerance: a tap within it of the point's depth sees the point's surface.
     slope = min(math.sqrt(max(_ONE - cosine * cosine, _ZERO)) / cosine, parameters[_MAX_SLOPE])
     tolerance = parameters[_FOOTPRINTS] * footprint * (_ONE + slope) + parameters[_OCCLUSION]
-    depth0 = _tap_depth(view, row, col, mask, depth_image)
-    depth1 = _tap_depth(view, row, col + 1, mask, depth_image)
-    depth2 = _tap_depth(view, row + 1, col, mask, depth_image)
-    depth3 = _tap_depth(view, row + 1, col + 1, mask, depth_image)
+    # The taps' depths; rows and columns -1 .. size are in the padded surface depth (inf off the image).
+    depth0, depth1 = surface_depth[view, row + 1, col + 1], surface_depth[view, row + 1, col + 2]
+    depth2, depth3 = surface_depth[view, row + 2, col + 1], surface_depth[view, row + 2, col + 2]
     w0 = (_ONE - fy) * (_ONE - fx) if abs(depth0 - depth) <= tolerance else _ZERO
     w1 = (_ONE - fy) * fx if abs(depth1 - depth) <= tolerance else _ZERO
     w2 = fy * (_ONE - fx) if abs(depth2 - depth) <= tolerance else _ZERO
@@ -235,7 +216,7 @@ def _add_pair(
         return _UNSEEN
     if not accept_suspect:
         # A tap that sees a surface in front of the point's face may show an occluder.
-        plane = _face_plane(cameras, view, face_normal, x, y, half, scale, perspective, parameters)
+        plane = _face_plane(face_views, face, view, x, y, half, perspective)
         occlusion = parameters[_OCCLUSION]
         if (
             _in_front_of_face(depth0, -fx, -fy, depth, plane, occlusion, perspective)
@@ -263,13 +244,14 @@ def _add_pair(
 def _gather_unsuspected(
     corners,
     barycentrics,
+    face_of_texel,
     vertices,
     vertex_normals,
+    face_views,
     cameras,
     parameters,
     images,
-    mask,
-    depth_image,
+    surface_depth,
     values,
     weight,
     suspect,
@@ -279,19 +261,18 @@ def _gather_unsuspected(
     for texel in numba.prange(corners.shape[0]):
         point = _interpolated(texel, corners, barycentrics, vertices)
         normal = _unit_normal(texel, corners, barycentrics, vertices, vertex_normals)
-        face_normal = _face_normal(texel, corners, vertices, normal)
         for view in range(cameras.shape[0]):
             outcome = _add_pair(
                 texel,
                 view,
                 point,
                 normal,
-                face_normal,
+                face_of_texel[texel],
+                face_views,
                 cameras,
                 parameters,
                 images,
-                mask,
-                depth_image,
+                surface_depth,
                 False,
                 values,
                 weight,
@@ -335,13 +316,14 @@ def _add_pairs(
     views,
     corners,
     barycentrics,
+    face_of_texel,
     vertices,
     vertex_normals,
+    face_views,
     cameras,
     parameters,
     images,
-    mask,
-    depth_image,
+    surface_depth,
     values,
     weight,
 ):
@@ -352,22 +334,81 @@ def _add_pairs(
             texel = texels[pair]
             point = _interpolated(texel, corners, barycentrics, vertices)
             normal = _unit_normal(texel, corners, barycentrics, vertices, vertex_normals)
-            face_normal = _face_normal(texel, corners, vertices, normal)
             _add_pair(
                 texel,
                 views[pair],
                 point,
                 normal,
-                face_normal,
+                face_of_texel[texel],
+                face_views,
                 cameras,
                 parameters,
                 images,
-                mask,
-                depth_image,
+                surface_depth,
                 True,
                 values,
                 weight,
             )
+
+
+def _face_views(faces, vertices, vertex_normals, cameras, parameters, out):
+    """out[face, view] = (slope_x, slope_y, normal's camera z, culled) of every face in every view:
+    the slopes of the face's plane (view_taps.in_front_of_face; its normal on the side of its corners'
+    smooth normals, as view_taps.facing_face_normals), and 1 where it is culled (_CULL_MARGIN), else 0."""
+    perspective = parameters[_PERSPECTIVE] > 0
+    for face in numba.prange(faces.shape[0]):
+        corners = (faces[face, 0], faces[face, 1], faces[face, 2])
+        a, b, c = corners
+        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        vx, vy, vz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        side = _ZERO
+        for corner in corners:
+            side += nx * vertex_normals[corner, 0] + ny * vertex_normals[corner, 1] + nz * vertex_normals[corner, 2]
+        if side < 0:
+            nx, ny, nz = -nx, -ny, -nz
+        for view in range(cameras.shape[0]):
+            camera_nx = _rotated(cameras, view, 0, nx, ny, nz)
+            camera_ny = _rotated(cameras, view, 1, nx, ny, nz)
+            camera_nz = _rotated(cameras, view, 2, nx, ny, nz)
+            if perspective:
+                out[face, view, _SLOPE_X] = camera_nx / parameters[_SCALE]
+                out[face, view, _SLOPE_Y] = camera_ny / parameters[_SCALE]
+            else:
+                out[face, view, _SLOPE_X] = camera_nx * parameters[_PIXEL_WIDTH] / camera_nz
+                out[face, view, _SLOPE_Y] = camera_ny * parameters[_PIXEL_WIDTH] / camera_nz
+            out[face, view, _NORMAL_Z] = camera_nz
+            culled = True
+            for normal_corner in corners:
+                normal = vertex_normals[normal_corner]
+                for point_corner in corners:
+                    if perspective:
+                        dx = cameras[view, _CENTRE] - vertices[point_corner, 0]
+                        dy = cameras[view, _CENTRE + 1] - vertices[point_corner, 1]
+                        dz = cameras[view, _CENTRE + 2] - vertices[point_corner, 2]
+                    else:
+                        dx, dy, dz = (
+                            -cameras[view, _ROTATION + 6],
+                            -cameras[view, _ROTATION + 7],
+                            -cameras[view, _ROTATION + 8],
+                        )
+                    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    if not normal[0] * dx + normal[1] * dy + normal[2] * dz < -_CULL_MARGIN * length:
+                        culled = False
+            out[face, view, _CULLED] = _ONE if culled else _ZERO
+
+
+def _surface_depth(mask, depth, out):
+    """out (V, H + 2, W + 2) = the G-buffer's depth where the mask is set, inf elsewhere and on the
+    one-pixel border, so that every bilinear tap of a point inside the image reads it unchecked."""
+    num_views, height, width = depth.shape
+    for row in numba.prange(num_views * (height + 2)):
+        view, padded_row = row // (height + 2), row % (height + 2)
+        for padded_col in range(width + 2):
+            out[view, padded_row, padded_col] = np.inf
+            if 0 < padded_row <= height and 0 < padded_col <= width:
+                if mask[view, padded_row - 1, padded_col - 1]:
+                    out[view, padded_row, padded_col] = depth[view, padded_row - 1, padded_col - 1]
 
 
 def _normalise(values, weight):
@@ -380,47 +421,74 @@ def _normalise(values, weight):
 
 # Signatures: the views' images, mask and depth may be strided (a keyframe's views are every K-th
 # image of the IMAGE batch); everything else is C-contiguous.
-_SURFACE = "int32[:, ::1], float32[:, ::1], float32[:, ::1]"  # corners, barycentrics, vertices
-_VIEWS = "float32[:, ::1], float32[::1], float32[:, :, :, :], boolean[:, :, :], float32[:, :, :]"
+_ATLAS = "int32[:, ::1], float32[:, ::1], int32[::1]"  # corners, barycentrics, face of each texel
+_FRAME = "float32[:, ::1], float32[:, ::1], float32[:, :, ::1]"  # vertices, vertex normals, face table
+_VIEWS = "float32[:, ::1], float32[::1], float32[:, :, :, :], float32[:, :, ::1]"  # cameras, parameters, images, depth
 _OUT = "float32[:, ::1], float32[::1]"  # values, weight
 _gather_unsuspected_kernel = _compiled(
-    f"({_SURFACE}, float32[:, ::1], {_VIEWS}, {_OUT}, uint8[:, ::1])", _gather_unsuspected, parallel=True
+    f"({_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT}, uint8[:, ::1])", _gather_unsuspected, parallel=True
 )
-_suspect_pairs_kernel = _compiled(f"(uint8[:, ::1], int64[::1], {_SURFACE}, float32[:, ::1])", _suspect_pairs)
+_suspect_pairs_kernel = _compiled(
+    "(uint8[:, ::1], int64[::1], int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1])", _suspect_pairs
+)
 _add_pairs_kernel = _compiled(
-    f"(int64[::1], int64[::1], int64[::1], {_SURFACE}, float32[:, ::1], {_VIEWS}, {_OUT})", _add_pairs, parallel=True
+    f"(int64[::1], int64[::1], int64[::1], {_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT})", _add_pairs, parallel=True
 )
 _normalise_kernel = _compiled(f"({_OUT})", _normalise, parallel=True)
+_surface_depth_kernel = _compiled(
+    "(boolean[:, :, :], float32[:, :, :], float32[:, :, ::1])", _surface_depth, parallel=True
+)
+_face_views_kernel = _compiled(
+    "(int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1], float32[::1], float32[:, :, ::1])",
+    _face_views,
+    parallel=True,
+)
 # Runs of the unblocked suspect pairs that _add_pairs adds in parallel.
 _RUNS = 64
 
 
 def gather_keyframe(
     rig: CameraRig,
-    surface: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    atlas: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    frame: tuple[np.ndarray, np.ndarray],
     views: tuple[np.ndarray, np.ndarray, np.ndarray],
     occlusion: float,
     alpha: float,
     rays_blocked: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One keyframe's depth-tested gather: surface = (corners (T, 3) int32, barycentrics (T, 3),
-    vertices (N, 3), welded vertex normals (N, 3)), views = (images (V, H, W, C), mask (V, H, W)
-    bool, depth (V, H, W)), all float32 but the ints and the mask, C-contiguous but the views ->
-    ((T, C) values, (T,) weight) as the torch path. rays_blocked(points (P, 3), views (P,), depths
-    (P,)) -> (P,) bool casts the occlusion rays of the suspect pairs."""
-    cameras, parameters = _camera_table(rig, views[0].shape[1], occlusion, alpha)
-    num_texels, channels = surface[0].shape[0], views[0].shape[-1]
-    values = np.zeros((num_texels, channels), np.float32)
+    """One keyframe's depth-tested gather -> ((T, C) values, (T,) weight) as the torch path.
+
+    atlas (once per bake): each texel's face corners (T, 3) int32, barycentrics (T, 3) and face
+    (T,) int32, and the faces (M, 3) int32; frame: the keyframe's vertices (N, 3) and welded vertex
+    normals (N, 3); views: images (V, H, W, C), mask (V, H, W) bool and depth (V, H, W); float32 but
+    the ints and the mask, C-contiguous but the views. rays_blocked(points (P, 3), views (P,),
+    depths (P,)) -> (P,) bool casts the occlusion rays of the suspect pairs."""
+    corners, barycentrics, face_of_texel, faces = atlas
+    vertices, vertex_normals = frame
+    images, mask, depth = views
+    cameras, parameters = _camera_table(rig, images.shape[1], occlusion, alpha)
+    face_views = np.empty((faces.shape[0], rig.num_views, _FACE_COLUMNS), np.float32)
+    _face_views_kernel(faces, vertices, vertex_normals, cameras, parameters, face_views)
+    surface_depth = np.empty((depth.shape[0], depth.shape[1] + 2, depth.shape[2] + 2), np.float32)
+    _surface_depth_kernel(mask, depth, surface_depth)
+    texel_atlas, keyframe = (corners, barycentrics, face_of_texel), (vertices, vertex_normals, face_views)
+    pixels = (cameras, parameters, images, surface_depth)
+
+    num_texels = corners.shape[0]
+    values = np.zeros((num_texels, images.shape[-1]), np.float32)
     weight = np.zeros(num_texels, np.float32)
     suspect = np.zeros((num_texels, (rig.num_views + 7) // 8), np.uint8)
-    _gather_unsuspected_kernel(*surface, cameras, parameters, *views, values, weight, suspect)
-    texels, pair_views, points, depths = _suspect_pairs_kernel(suspect, np.flatnonzero(suspect), *surface[:3], cameras)
+    _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, suspect)
+    flagged = np.flatnonzero(suspect)
+    texels, pair_views, points, depths = _suspect_pairs_kernel(
+        suspect, flagged, corners, barycentrics, vertices, cameras
+    )
     if texels.size:
         unblocked = ~rays_blocked(points, pair_views, depths)
         texels, pair_views = texels[unblocked], pair_views[unblocked]
     if texels.size:
         starts = _texel_runs(texels, _RUNS)
-        _add_pairs_kernel(starts, texels, pair_views, *surface, cameras, parameters, *views, values, weight)
+        _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
     _normalise_kernel(values, weight)
     return values, weight
 

@@ -66,14 +66,13 @@ def tap_depth_tolerance(
     return TAP_DEPTH_FOOTPRINTS * pixel_footprint(rig, depth, size) * (1 + slope) + occlusion
 
 
-def facing_face_normals(
-    vertices: torch.Tensor, faces: torch.Tensor, face_ids: torch.Tensor, normals: torch.Tensor
-) -> torch.Tensor:
-    """(n, 3) normals (not normalised) of the flat faces `face_ids` that texels lie on, each on the
-    side of the texel's smooth normal `normals` (n, 3)."""
-    corners = vertices[faces.index_select(0, face_ids)]
+def facing_face_normals(vertices: torch.Tensor, faces: torch.Tensor, vertex_normals: torch.Tensor) -> torch.Tensor:
+    """(M, 3) normals (not normalised) of a frame's flat faces, each on the side of the smooth
+    normals (N, 3) of its corners."""
+    corners = vertices[faces]
     flat = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    return torch.where(((flat * normals).sum(-1) < 0)[:, None], -flat, flat)
+    side = (flat * vertex_normals[faces].sum(1)).sum(-1)
+    return torch.where((side < 0)[:, None], -flat, flat)
 
 
 def in_front_of_face(
