@@ -42,12 +42,12 @@ def _gather(gather: KeyframeGather, views: Views, images: torch.Tensor, k: int):
     return gather(views.mesh.vertices[int(views.keyframes[k])], images[:, k], rgb.mask[:, k], rgb.depth[:, k], 6.0)
 
 
-def test_gather_equals_the_ray_tested_texel_map_with_a_fifth_of_its_rays(cesium_man):
+def test_gather_equals_the_ray_tested_texel_map_with_a_tenth_of_its_rays(cesium_man):
     """The texel map casts a ray for every pair with a tap on the texel's surface; the gather only
-    for pairs with a tap that sees a surface in front of the texel's face, and must see the same
-    texels and give the same weighted means, but where a ray clips a face next to the texel's own
-    at a grazing angle (no tap shows it in front) or meets geometry thinner than the gap between
-    the taps."""
+    for pairs with a tap that sees a surface in front of the texel's face and a weight that is not
+    negligible, and must see the same texels and give the same weighted means, but where a ray clips
+    a face next to the texel's own at a grazing angle (no tap shows it in front) or meets geometry
+    thinner than the gap between the taps."""
     views, layout, images = cesium_man
     texel_map = build_view_texel_map(views, views.rgb, layout)
     expected, expected_weight = texel_map.aggregate(images.permute(0, 1, 4, 2, 3), alpha=6.0)
@@ -59,10 +59,10 @@ def test_gather_equals_the_ray_tested_texel_map_with_a_fifth_of_its_rays(cesium_
         differs = ((values - expected[k]).abs().amax(-1) > 1e-4) | (
             (weight - expected_weight[k]).abs() > 1e-5 * expected_weight[k] + 1e-7
         )
-        assert float(differs.float().mean()) < 1e-3  # measured 5.4e-4 to 7.2e-4 (random images: any pair shows)
-    # Measured: 95k and 96k rays over the two keyframes, against 834k and 915k visible pairs in the
+        assert float(differs.float().mean()) < 1e-3  # measured 5.9e-4 to 7.7e-4 (random images: any pair shows)
+    # Measured: 63k and 61k rays over the two keyframes, against 834k and 915k visible pairs in the
     # map, which cast a ray for each and for the ~50k it found blocked (today's gather: 490k and 556k).
-    assert gather.rays_cast < 0.2 * int(texel_map.pair_texel.numel())
+    assert gather.rays_cast < 0.1 * int(texel_map.pair_texel.numel())
 
 
 def test_the_cpu_kernel_and_the_torch_path_agree(cesium_man):

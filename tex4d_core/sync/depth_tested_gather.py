@@ -5,11 +5,13 @@ samples every view that sees its surface point bilinearly, views weighted by cos
 caller that reads each keyframe once (the bake): nothing is kept between keyframes. Visibility is
 the texel map's depth test of the bilinear taps against the G-buffer already rendered, and the
 occlusion ray only for the pairs that can be occluded: those with a tap pixel that sees a surface in
-front of the plane of the texel's own face (view_taps.in_front_of_face; a fifth of the tap-seen pairs
-on CesiumMan, where a tap merely in front of the texel's depth flags a quarter of all pairs, most of
-them on their own slanted face). The rest differs from the texel map where a ray meets geometry
-thinner than the gap between a pair's taps, or, at grazing angles, clips a neighbouring face of the
-texel's own surface that no tap shows in front of its face (tests/sync/test_depth_tested_gather.py).
+front of the plane of the texel's own face (view_taps.in_front_of_face: a tap merely in front of
+the texel's depth flags a quarter of all pairs, most of them on their own slanted face), and only
+where the pair's weight is not negligible beside the texel's other views (NEGLIGIBLE_VIEW_WEIGHT;
+such a pair is left out). On CesiumMan that is 137k rays a keyframe, against 1.0M before. The
+result differs from the texel map where a ray meets geometry thinner than the gap between a pair's
+taps, or, at grazing angles, clips a neighbouring face of the texel's own surface that no tap shows
+in front of its face (tests/sync/test_depth_tested_gather.py).
 
 Two implementations of one computation, sharing view_taps' constants and formulas:
 - on the CPU, compiled loops (sync.gather_kernel, numba): one pass over the texels, no temporaries
@@ -32,6 +34,7 @@ from .. import host_hooks
 from ..uv import TexelLayout
 from ..views import CameraRig, raycasting_scene
 from .view_taps import (
+    NEGLIGIBLE_VIEW_WEIGHT,
     bilinear_taps,
     facing_face_normals,
     in_front_of_face,
@@ -152,7 +155,15 @@ class KeyframeGather:
             in_front = in_front_of_face(
                 rig, texel_face_normals.index_select(0, row), view, xy, point_depth, tap_depth, occlusion, size
             )
-            suspect = (seen & in_front.any(-1)).nonzero()[:, 0]
+            view_weight = cosine.pow(alpha)
+            suspect = seen & in_front.any(-1)
+            # A suspect view that could not move the texel's value is left out, without a ray.
+            unsuspected = torch.zeros(texels.numel(), device=device).index_add_(
+                0, row, torch.where(seen & ~suspect, view_weight, 0.0)
+            )
+            negligible = suspect & (view_weight < NEGLIGIBLE_VIEW_WEIGHT * unsuspected.index_select(0, row))
+            seen &= ~negligible
+            suspect = (suspect & ~negligible).nonzero()[:, 0]
             if suspect.numel():
                 blocked = rays.blocked(
                     points.index_select(0, row.index_select(0, suspect)),
@@ -160,7 +171,7 @@ class KeyframeGather:
                     point_depth.index_select(0, suspect),
                 )
                 seen[suspect[blocked.to(device)]] = False
-            view_weight = torch.where(seen, cosine.pow(alpha), 0.0)
+            view_weight = torch.where(seen, view_weight, 0.0)
             # Each view's bilinear sample (taps renormalised over those on the surface) times cos^alpha.
             tap_weights *= (view_weight / torch.where(seen, total, 1.0))[:, None]
             sample = torch.bmm(tap_weights[:, None, :], samples)[:, 0, :channels]

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from ..views import CameraRig
-from .view_taps import MAX_SLOPE, TAP_DEPTH_FOOTPRINTS, pixel_footprint
+from .view_taps import MAX_SLOPE, NEGLIGIBLE_VIEW_WEIGHT, TAP_DEPTH_FOOTPRINTS, pixel_footprint
 
 _ZERO, _ONE, _HALF = np.float32(0.0), np.float32(1.0), np.float32(0.5)
 # Columns of a view's row in the camera table: world-to-camera rotation (row-major), rotation @ centre, centre.
@@ -36,7 +36,7 @@ _SLOPE_X, _SLOPE_Y, _NORMAL_Z, _CULLED, _FACE_COLUMNS = range(5)
 # direction to every corner: its texels' cosines are then negative, whatever float32 rounding does.
 _CULL_MARGIN = np.float32(1e-4)
 # Entries of the parameter vector.
-_SCALE, _PIXEL_WIDTH, _FOOTPRINTS, _MAX_SLOPE, _OCCLUSION, _ALPHA, _PERSPECTIVE, _PARAMETERS = range(8)
+_SCALE, _PIXEL_WIDTH, _FOOTPRINTS, _MAX_SLOPE, _OCCLUSION, _ALPHA, _PERSPECTIVE, _NEGLIGIBLE, _PARAMETERS = range(9)
 # Pair outcomes of _add_pair.
 _UNSEEN, _ADDED, _SUSPECT = 0, 1, 2
 
@@ -141,6 +141,44 @@ def _face_plane(face_views, face, view, x, y, half, perspective):
 
 
 @_inlined
+def _projected(point, normal, view, cameras, parameters, size):
+    """(faces the view from in front and falls inside its image, camera depth, pixel x, pixel y,
+    cosine, pixel footprint) of a surface point with unit normal in view `view`, as
+    view_taps.project_to_views and in_view; the cheap rejections first."""
+    px, py, pz = point
+    nx, ny, nz = normal
+    depth = _camera_axis(cameras, view, 2, px, py, pz)
+    if not depth > 0:
+        return False, depth, _ZERO, _ZERO, _ZERO, _ZERO
+    perspective = parameters[_PERSPECTIVE] > 0
+    if perspective:
+        centre = _CENTRE
+        to_centre = nx * cameras[view, centre] + ny * cameras[view, centre + 1] + nz * cameras[view, centre + 2]
+        to_centre -= nx * px + ny * py + nz * pz
+    else:
+        to_centre = -_rotated(cameras, view, 2, nx, ny, nz)
+    if not to_centre > 0:  # the cosine's sign
+        return False, depth, _ZERO, _ZERO, _ZERO, _ZERO
+    scale, half = parameters[_SCALE], np.float32(size / 2)
+    camera_x = _camera_axis(cameras, view, 0, px, py, pz)
+    camera_y = _camera_axis(cameras, view, 1, px, py, pz)
+    if perspective:
+        clamped = max(depth, np.float32(1e-8))
+        x, y = camera_x / clamped * scale + half, camera_y / clamped * scale + half
+    else:
+        x, y = camera_x / scale * half + half, camera_y / scale * half + half
+    if not (x >= 0 and y >= 0 and x < size and y < size):
+        return False, depth, x, y, _ZERO, _ZERO
+    if perspective:
+        distance = math.sqrt(camera_x * camera_x + camera_y * camera_y + depth * depth)
+        cosine = to_centre / max(distance, np.float32(1e-12))
+        footprint = depth / scale
+    else:
+        cosine, footprint = to_centre, parameters[_PIXEL_WIDTH]
+    return cosine > 0, depth, x, y, cosine, footprint
+
+
+@_inlined
 def _add_pair(
     texel,
     view,
@@ -158,44 +196,13 @@ def _add_pair(
 ):
     """Tests the pair (texel, view) as the torch path does and adds its weighted sample to values and
     weight, unless it is unseen (_UNSEEN) or, without accept_suspect, suspect (_SUSPECT)."""
-    size = images.shape[1]
-    half = np.float32(size / 2)
-    scale = parameters[_SCALE]
     if face_views[face, view, _CULLED] > 0:  # every point of the face faces away from this view
         return _UNSEEN
-    px, py, pz = point
-    nx, ny, nz = normal
-    depth = _camera_axis(cameras, view, 2, px, py, pz)
-    # The cheap rejections first: behind the camera, facing away (the cosine's sign), outside the image.
-    if not depth > 0:
-        return _UNSEEN
+    size = images.shape[1]
+    half = np.float32(size / 2)
     perspective = parameters[_PERSPECTIVE] > 0
-    if perspective:
-        centre = _CENTRE
-        to_centre = nx * cameras[view, centre] + ny * cameras[view, centre + 1] + nz * cameras[view, centre + 2]
-        to_centre -= nx * px + ny * py + nz * pz
-    else:
-        forward = _ROTATION + 6
-        to_centre = -(nx * cameras[view, forward] + ny * cameras[view, forward + 1] + nz * cameras[view, forward + 2])
-    if not to_centre > 0:
-        return _UNSEEN
-    camera_x = _camera_axis(cameras, view, 0, px, py, pz)
-    camera_y = _camera_axis(cameras, view, 1, px, py, pz)
-    if perspective:
-        clamped = max(depth, np.float32(1e-8))
-        x, y = camera_x / clamped * scale + half, camera_y / clamped * scale + half
-    else:
-        x, y = camera_x / scale * half + half, camera_y / scale * half + half
-    if not (x >= 0 and y >= 0 and x < size and y < size):
-        return _UNSEEN
-    if perspective:
-        distance = math.sqrt(camera_x * camera_x + camera_y * camera_y + depth * depth)
-        cosine = to_centre / max(distance, np.float32(1e-12))
-        footprint = depth / scale
-    else:
-        cosine = to_centre
-        footprint = parameters[_PIXEL_WIDTH]
-    if not cosine > 0:
+    visible, depth, x, y, cosine, footprint = _projected(point, normal, view, cameras, parameters, size)
+    if not visible:
         return _UNSEEN
 
     shifted_x, shifted_y = x - _HALF, y - _HALF
@@ -279,6 +286,14 @@ def _gather_unsuspected(
             )
             if outcome == _SUSPECT:
                 suspect[texel, view // 8] |= np.uint8(1 << (view % 8))
+        # A suspect view whose weight could not move the texel's value by _NEGLIGIBLE of the value
+        # range gets no ray, and is left out (view_taps.NEGLIGIBLE_VIEW_WEIGHT).
+        if suspect[texel].any():
+            for view in range(cameras.shape[0]):
+                if suspect[texel, view // 8] & np.uint8(1 << (view % 8)):
+                    cosine = _projected(point, normal, view, cameras, parameters, images.shape[1])[4]
+                    if _power(cosine, parameters[_ALPHA]) < parameters[_NEGLIGIBLE] * weight[texel]:
+                        suspect[texel, view // 8] &= ~np.uint8(1 << (view % 8))
 
 
 def _suspect_pairs(suspect, flagged, corners, barycentrics, vertices, cameras):
@@ -509,6 +524,7 @@ def _camera_table(rig: CameraRig, size: int, occlusion: float, alpha: float) -> 
     parameters[_OCCLUSION] = occlusion
     parameters[_ALPHA] = alpha
     parameters[_PERSPECTIVE] = float(perspective)
+    parameters[_NEGLIGIBLE] = NEGLIGIBLE_VIEW_WEIGHT
     return cameras, parameters
 
 

@@ -21,6 +21,10 @@ OCCLUSION_TOLERANCE = 2e-3
 # pixel footprints (times 1 + tan(view angle), for the slope) of the texel's depth.
 TAP_DEPTH_FOOTPRINTS = 2.0
 MAX_SLOPE = 8.0
+# A view that may be occluded is worth its occlusion ray only where its cos^alpha weight is at least
+# this fraction of the weight the texel has from its views that cannot be: below it, it could not
+# move the texel's value by more than this fraction of the value range, and it is left out unseen.
+NEGLIGIBLE_VIEW_WEIGHT = 1e-5
 
 
 def occlusion_tolerance(vertices: torch.Tensor) -> float:
