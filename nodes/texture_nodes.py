@@ -36,7 +36,7 @@ class BakeUVTextures(Tex4DNode):
         "the nearest keyframe's value; texels no keyframe sees are filled smoothly, and the gutters between UV "
         "charts take the colour of the nearest chart. Coverage: 1 = seen in this keyframe, 0.5 = taken from "
         "another keyframe, 0 = filled (or off the charts). Memory of the outputs: 16 bytes per texel per keyframe "
-        "(24 keyframes: 0.9 GB at 1536, 6.4 GB at 4096). The node shows each keyframe's texture beside its coverage."
+        "(24 keyframes: 0.9 GB at 1536, 6.4 GB at 4096; half that with fp16 intermediates). The node shows each keyframe's texture beside its coverage."
     )
     FUNCTION = "bake"
     RETURN_TYPES = ("IMAGE", "MASK")

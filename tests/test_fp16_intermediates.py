@@ -10,6 +10,7 @@ from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
 from tex4d_core.host_hooks import LibraryHost, use_host
 from tex4d_core.sync.sampler_options import SamplerOptions
 from tex4d_core.sync.synced_sampler import prepare_texture_sync, sample_synced
+from tex4d_core.texture.bake import COVERAGE_SEEN, bake_keyframe_textures
 
 FLOAT16_ROUNDING = 1e-3  # values in 0..1: float16 keeps 11 bits
 
@@ -36,3 +37,14 @@ def test_the_decoded_views_are_float16_with_the_float32_runs_values(sphere_run):
     assert wide.images.dtype == torch.float32 and half.images.dtype == torch.float16
     assert torch.equal(half.latents, wide.latents)  # the sampling itself is untouched
     assert torch.allclose(half.images.float(), wide.images, rtol=0, atol=FLOAT16_ROUNDING)
+
+
+def test_the_bake_makes_float16_textures_and_coverage_with_the_float32_bakes_values(sphere_run):
+    views, wide, half = sphere_run
+    textures, coverage = bake_keyframe_textures(views, wide.images, texture_size=64)
+    with use_host(HalfIntermediatesHost()):
+        half_textures, half_coverage = bake_keyframe_textures(views, half.images, texture_size=64)
+    assert half_textures.dtype == torch.float16 and half_coverage.dtype == torch.float16
+    assert torch.equal(half_coverage.float(), coverage)
+    assert torch.allclose(half_textures.float(), textures, rtol=0, atol=FLOAT16_ROUNDING)
+    assert (coverage == COVERAGE_SEEN).any()

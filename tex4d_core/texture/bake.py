@@ -44,14 +44,16 @@ BORROW_CHUNK_ENTRIES = 1 << 21
 # The progress previews are at most this many texels high (ComfyUI shows them at 512 pixels).
 PROGRESS_PREVIEW_SIDE = 512
 
-# Per keyframe and texel: the RGB texture and coverage (float32) and the seen mask. Per texel once:
+# Per keyframe and texel: the RGB texture and coverage (4 values of the intermediate dtype, see
+# bake_peak_bytes) and the seen mask. Per texel once:
 # the layout (lookup, texel index, face, barycentrics), the gather's corners and one keyframe's
 # gather (values, weight, suspect flags); the fill plan's gutters take the place of the gather's
 # temporaries. Once: numba and the compiled gather (121 MB, loaded by the first CPU bake of a
 # process) and a chunk of the nearest-keyframe search (32 bytes an entry). Per view pixel of one
 # keyframe: the torch path's copy of colour and depth (the CPU kernel reads the views in place).
 # Calibrated with benchmarks/memory_estimates.py.
-BAKE_BYTES_PER_KEYFRAME_TEXEL = 12 + 4 + 1
+OUTPUT_VALUES_PER_KEYFRAME_TEXEL = 3 + 1
+SEEN_BYTES_PER_KEYFRAME_TEXEL = 1
 LAYOUT_BYTES_PER_TEXEL = 8 + 8 + 8 + 12 + 12 + 17
 COMPILED_GATHER_BYTES = 121 << 20
 BORROW_CHUNK_BYTES = BORROW_CHUNK_ENTRIES * 32
@@ -61,7 +63,8 @@ GATHER_BYTES_PER_PIXEL = 4 * 4 * 2
 def bake_peak_bytes(views: Views, texture_size: int) -> int:
     """Peak bytes of bake_keyframe_textures for these views at this texture size."""
     texels = texture_size * texture_size
-    per_texel = views.num_keyframes * BAKE_BYTES_PER_KEYFRAME_TEXEL + LAYOUT_BYTES_PER_TEXEL
+    output_bytes = OUTPUT_VALUES_PER_KEYFRAME_TEXEL * host_hooks.intermediate_dtype().itemsize
+    per_texel = views.num_keyframes * (output_bytes + SEEN_BYTES_PER_KEYFRAME_TEXEL) + LAYOUT_BYTES_PER_TEXEL
     pixels = views.num_views * views.rgb.image_size**2
     once = COMPILED_GATHER_BYTES + BORROW_CHUNK_BYTES
     return texels * per_texel + once + pixels * GATHER_BYTES_PER_PIXEL
@@ -75,8 +78,9 @@ def bake_keyframe_textures(
     layout: TexelLayout | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Decoded views (V*K, H, W, 3), view-major at views.rgb.image_size -> (textures (K, S, S, 3)
-    float32 in 0..1, coverage (K, S, S) float32, see the module docstring). `layout` may pass a
-    TexelLayout of views.mesh at texture_size that the caller already has."""
+    in 0..1, coverage (K, S, S), see the module docstring), both in the host's intermediate dtype
+    (float32, or float16 with fp16 intermediates; the work is float32 either way). `layout` may pass
+    a TexelLayout of views.mesh at texture_size that the caller already has."""
     check_bake_inputs(views, images, alpha)
     check_memory(
         bake_peak_bytes(views, texture_size),
@@ -90,8 +94,9 @@ def bake_keyframe_textures(
     num_keyframes, size = views.num_keyframes, int(texture_size)
     texels = layout.texel_index
 
-    textures = torch.zeros(num_keyframes, size * size, 3, dtype=torch.float32)
-    coverage = torch.full((num_keyframes, size * size), COVERAGE_FILLED, dtype=torch.float32)
+    dtype = host_hooks.intermediate_dtype()
+    textures = torch.zeros(num_keyframes, size * size, 3, dtype=dtype)
+    coverage = torch.full((num_keyframes, size * size), COVERAGE_FILLED, dtype=dtype)
     seen = torch.zeros(num_keyframes, layout.num_texels, dtype=torch.bool)
     gather = KeyframeGather(views.rig, layout)
     with host_hooks.progress(2 * num_keyframes, "Baking UV textures") as progress:
@@ -106,8 +111,8 @@ def bake_keyframe_textures(
             )
             seen[k] = weight > 0
             # Unseen texels have value 0, which they hold already.
-            textures[k].index_copy_(0, texels, values.clamp_(0.0, 1.0))
-            coverage[k].index_copy_(0, texels, torch.where(seen[k], COVERAGE_SEEN, COVERAGE_FILLED))
+            textures[k].index_copy_(0, texels, values.clamp_(0.0, 1.0).to(dtype))
+            coverage[k].index_copy_(0, texels, torch.where(seen[k], COVERAGE_SEEN, COVERAGE_FILLED).to(dtype))
             progress.update(k + 1)
 
         borrow_from_nearest_keyframes(textures, coverage, seen, views.keyframes, texels)
@@ -117,7 +122,11 @@ def bake_keyframe_textures(
         plan = plan_texture_fill(known.reshape(size, size), chart.reshape(size, size))
         for k in range(num_keyframes):
             host_hooks.check_interrupted()
-            fill_texture_in_place(textures[k].view(size, size, 3), plan)
+            texture = textures[k].view(size, size, 3)
+            filled = texture if dtype == torch.float32 else texture.float()
+            fill_texture_in_place(filled, plan)
+            if filled is not texture:
+                texture.copy_(filled)
             progress.update(num_keyframes + k + 1, progress_preview(textures[k], coverage[k], size))
     return textures.reshape(num_keyframes, size, size, 3), coverage.reshape(num_keyframes, size, size)
 
