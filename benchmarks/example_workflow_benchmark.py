@@ -10,7 +10,12 @@ in the worker (the pack's code is unchanged); "non-model" is the total without t
 commit before a change), then this one, each in a fresh process, and prints both side by side
 with the ratios; the load average is printed before and after (the machine may be shared).
 
+--frames N gives the demo mesh N frames (300 at interval 3: 100 keyframes); --lean runs this checkout
+as the command line does with --fp16-intermediates (float16 images between nodes, each output let go
+after its last reader), for long sequences.
+
     python benchmarks/example_workflow_benchmark.py [--resolution 512] [--baseline ../wt-base]
+    python benchmarks/example_workflow_benchmark.py --resolution 768 --frames 300 --lean
 """
 
 from __future__ import annotations
@@ -110,10 +115,10 @@ def time_model_calls(module_name: str) -> dict[str, list[float]]:
     return seconds
 
 
-def run_here(checkout: Path, resolution: int) -> dict:
+def run_here(checkout: Path, resolution: int, frames: int, lean: bool) -> dict:
     """Runs `checkout`'s example workflow with its own code: node -> [seconds, CPU seconds, peak bytes],
     the totals, and the seconds inside the model's own calls."""
-    from tex4d_host import load_pack, run_workflow
+    from tex4d_host import HeadlessHost, load_pack, run_workflow
     from tex4d_host.progress_display import ConsoleProgress
 
     model_seconds = time_model_calls(load_pack(checkout).module_name)
@@ -134,12 +139,14 @@ def run_here(checkout: Path, resolution: int) -> dict:
 
     with tempfile.TemporaryDirectory() as scratch:
         start, cpu = time.perf_counter(), cpu_seconds()
+        folders = (Path(scratch) / "output", Path(scratch) / "input", Path(scratch) / "temp")
+        # lean: as the command line runs with --fp16-intermediates (outputs let go after their last reader)
+        host = HeadlessHost(*folders, fp16_intermediates=True, console=Recorder()) if lean else None
         result = run_workflow(
             example_file(checkout),
-            overrides={**OVERRIDES, "4.resolution": resolution},
-            output_dir=Path(scratch) / "output",
-            temp_dir=Path(scratch) / "temp",
-            console=Recorder(),
+            overrides={**OVERRIDES, "1.frame_count": frames, "4.resolution": resolution},
+            **({"host": host, "keep_outputs": False} if lean else {"output_dir": folders[0], "temp_dir": folders[2]}),
+            **({} if lean else {"console": Recorder()}),
         )
         seconds, cpu = time.perf_counter() - start, cpu_seconds() - cpu
     peak = max(peak for _, _, peak in stages.values())
@@ -153,9 +160,10 @@ def run_here(checkout: Path, resolution: int) -> dict:
     }
 
 
-def run_checkout(checkout: Path, resolution: int) -> dict:
+def run_checkout(checkout: Path, resolution: int, frames: int, lean: bool = False) -> dict:
     """This script's worker in a fresh process, importing from `checkout`."""
     command = [sys.executable, __file__, "--worker", str(checkout), "--resolution", str(resolution)]
+    command += ["--frames", str(frames)] + (["--lean"] if lean else [])
     output = subprocess.run(command, check=True, stdout=subprocess.PIPE, text=True).stdout
     return json.loads(output.strip().splitlines()[-1])
 
@@ -205,21 +213,30 @@ def main() -> None:
         "--resolution", type=int, default=512, help="RGB view size (latent = resolution / 8); the paper uses 768"
     )
     parser.add_argument("--baseline", type=Path, default=None, help="another checkout to run first, for ratios")
+    parser.add_argument("--frames", type=int, default=OVERRIDES["1.frame_count"], help="frames of the demo mesh")
+    parser.add_argument(
+        "--lean",
+        action="store_true",
+        help="run this checkout as the command line does with --fp16-intermediates (not the baseline)",
+    )
     parser.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker is not None:
         sys.path.insert(0, str(args.worker.resolve()))
-        result = run_here(args.worker.resolve(), args.resolution)
+        result = run_here(args.worker.resolve(), args.resolution, args.frames, args.lean)
         print("\n" + json.dumps(result))
         return
 
     print(f"load average before: {load()}")
     runs = {}
     if args.baseline is not None:
-        runs["base"] = run_checkout(args.baseline, args.resolution)
-    runs["new"] = run_checkout(REPO, args.resolution)
+        runs["base"] = run_checkout(args.baseline, args.resolution, args.frames)
+    runs["new"] = run_checkout(REPO, args.resolution, args.frames, args.lean)
     print(f"load average after: {load()}")
-    print(f"\nexample workflow, paper shape, views {args.resolution}px ({runs['new']['files']} files written)")
+    print(
+        f"\nexample workflow, {args.frames} frames, views {args.resolution}px{', lean' if args.lean else ''} "
+        f"({runs['new']['files']} files written)"
+    )
     print_table(runs)
 
 
