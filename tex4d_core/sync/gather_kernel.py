@@ -458,8 +458,9 @@ _face_views_kernel = _compiled(
     _face_views,
     parallel=True,
 )
-# Runs of the unblocked suspect pairs that _add_pairs adds in parallel.
+# Runs of the unblocked suspect pairs that _add_pairs adds in parallel, and texels per chunk of the main pass.
 _RUNS = 64
+_TEXELS_PER_CHUNK = 4096
 
 
 def gather_keyframe(
@@ -493,7 +494,10 @@ def gather_keyframe(
     values = np.zeros((num_texels, images.shape[-1]), np.float32)
     weight = np.zeros(num_texels, np.float32)
     suspect = np.zeros((num_texels, (rig.num_views + 7) // 8), np.uint8)
-    _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, suspect)
+    # Texels in chunks that the threads take in turn: their work varies over the atlas (a static
+    # split in halves left one of two threads waiting a quarter of the time).
+    with numba.parallel_chunksize(_TEXELS_PER_CHUNK):
+        _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, suspect)
     flagged = np.flatnonzero(suspect)
     texels, pair_views, points, depths = _suspect_pairs_kernel(
         suspect, flagged, corners, barycentrics, vertices, cameras
@@ -503,7 +507,8 @@ def gather_keyframe(
         texels, pair_views = texels[unblocked], pair_views[unblocked]
     if texels.size:
         starts = _texel_runs(texels, _RUNS)
-        _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
+        with numba.parallel_chunksize(1):
+            _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
     _normalise_kernel(values, weight)
     return values, weight
 
