@@ -64,15 +64,17 @@ class KeyframeGather:
     ):
         self.rig, self.layout = rig, layout
         self.device = torch.device(host_hooks.torch_device() if device is None else device)
-        self.kernel = _compiled_gather() if use_kernel and self.device.type == "cpu" else None
-        if self.kernel is not None:
+        compiled_gather = _compiled_gather() if use_kernel and self.device.type == "cpu" else None
+        self.kernel = None
+        if compiled_gather is not None:
             # What depends only on the atlas: each texel's face corners, barycentrics and face, the faces.
-            self.atlas = (
+            atlas = (
                 layout.faces.index_select(0, layout.face_ids).to(torch.int32).numpy(),
                 _contiguous(layout.barycentrics),
                 layout.face_ids.to(torch.int32).numpy(),
                 layout.faces.to(torch.int32).numpy(),
             )
+            self.kernel = compiled_gather(rig, atlas)
         else:
             self.device_layout = dataclasses.replace(
                 layout,
@@ -83,17 +85,30 @@ class KeyframeGather:
         self.rays_cast = 0  # occlusion rays cast so far, over all calls
 
     def __call__(
-        self, vertices: torch.Tensor, images: torch.Tensor, mask: torch.Tensor, depth: torch.Tensor, alpha: float
+        self,
+        vertices: torch.Tensor,
+        images: torch.Tensor,
+        mask: torch.Tensor,
+        depth: torch.Tensor,
+        alpha: float,
+        out: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """One keyframe: (N, 3) vertices, (V, H, W, C) view images, the G-buffer's (V, H, W) mask and
         depth -> ((T, C) cos^alpha-weighted mean of the views that see each texel, (T,) total
-        weight; 0 where unseen), float32 on the CPU."""
+        weight; 0 where unseen), float32 on the CPU: into `out` (contiguous), when given (a caller that
+        reads each keyframe's result once saves allocating them anew)."""
         vertices = vertices.detach().cpu().float()
-        if self.kernel is not None:
-            return self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha))
-        return self._gather_torch(vertices, images, mask, depth, float(alpha))
+        if self.kernel is None:
+            values, weight = self._gather_torch(vertices, images, mask, depth, float(alpha))
+            if out is None:
+                return values, weight
+            return out[0].copy_(values), out[1].copy_(weight)
+        num_texels, channels = self.layout.num_texels, images.shape[-1]
+        values, weight = out if out is not None else (torch.empty(num_texels, channels), torch.empty(num_texels))
+        self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha), values, weight)
+        return values, weight
 
-    def _gather_compiled(self, gather_keyframe, vertices, images, mask, depth, alpha):
+    def _gather_compiled(self, kernel, vertices, images, mask, depth, alpha, values, weight):
         occlusion = occlusion_tolerance(vertices)
         rays = _OcclusionRays(self.rig, vertices, self.layout.faces, occlusion)
         vertex_normals = self.layout.welded_vertex_normals(vertices)
@@ -110,9 +125,8 @@ class KeyframeGather:
                 torch.from_numpy(points), torch.from_numpy(pair_views), torch.from_numpy(depths)
             ).numpy()
 
-        values, weight = gather_keyframe(self.rig, self.atlas, frame, views, occlusion, alpha, rays_blocked)
+        kernel(frame, views, occlusion, alpha, rays_blocked, values.numpy(), weight.numpy())
         self.rays_cast += rays.cast
-        return torch.from_numpy(values), torch.from_numpy(weight)
 
     def _gather_torch(self, vertices, images, mask, depth, alpha):
         rig, layout, device = self.rig, self.device_layout, self.device
@@ -219,13 +233,13 @@ def gather_keyframe_views(
 
 @functools.cache
 def _compiled_gather():
-    """sync.gather_kernel's gather_keyframe, or None (with a warning, once per process) where numba fails to load."""
+    """sync.gather_kernel's CompiledGather, or None (with a warning, once per process) where numba fails to load."""
     try:
         with warnings.catch_warnings():
             # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
             warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from .gather_kernel import gather_keyframe
+            from .gather_kernel import CompiledGather
     except Exception as error:  # missing or broken (e.g. built for another numpy): the torch path still works
         warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
         return None
-    return gather_keyframe
+    return CompiledGather

@@ -463,54 +463,65 @@ _RUNS = 64
 _TEXELS_PER_CHUNK = 4096
 
 
-def gather_keyframe(
-    rig: CameraRig,
-    atlas: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    frame: tuple[np.ndarray, np.ndarray],
-    views: tuple[np.ndarray, np.ndarray, np.ndarray],
-    occlusion: float,
-    alpha: float,
-    rays_blocked: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-) -> tuple[np.ndarray, np.ndarray]:
-    """One keyframe's depth-tested gather -> ((T, C) values, (T,) weight) as the torch path.
+class CompiledGather:
+    """The depth-tested gather of one rig and atlas on the CPU, keyframe by keyframe, as the torch path
+    of sync.depth_tested_gather; its scratch arrays are kept from one keyframe to the next.
 
-    atlas (once per bake): each texel's face corners (T, 3) int32, barycentrics (T, 3) and face
-    (T,) int32, and the faces (M, 3) int32; frame: the keyframe's vertices (N, 3) and welded vertex
-    normals (N, 3); views: images (V, H, W, C), mask (V, H, W) bool and depth (V, H, W); float32 but
-    the ints and the mask, C-contiguous but the views. rays_blocked(points (P, 3), views (P,),
-    depths (P,)) -> (P,) bool casts the occlusion rays of the suspect pairs."""
-    corners, barycentrics, face_of_texel, faces = atlas
-    vertices, vertex_normals = frame
-    images, mask, depth = views
-    cameras, parameters = _camera_table(rig, images.shape[1], occlusion, alpha)
-    face_views = np.empty((faces.shape[0], rig.num_views, _FACE_COLUMNS), np.float32)
-    _face_views_kernel(faces, vertices, vertex_normals, cameras, parameters, face_views)
-    surface_depth = np.empty((depth.shape[0], depth.shape[1] + 2, depth.shape[2] + 2), np.float32)
-    _surface_depth_kernel(mask, depth, surface_depth)
-    texel_atlas, keyframe = (corners, barycentrics, face_of_texel), (vertices, vertex_normals, face_views)
-    pixels = (cameras, parameters, images, surface_depth)
+    atlas: each texel's face corners (T, 3) int32, barycentrics (T, 3) float32 and face (T,) int32,
+    and the faces (M, 3) int32, C-contiguous."""
 
-    num_texels = corners.shape[0]
-    values = np.zeros((num_texels, images.shape[-1]), np.float32)
-    weight = np.zeros(num_texels, np.float32)
-    suspect = np.zeros((num_texels, (rig.num_views + 7) // 8), np.uint8)
-    # Texels in chunks that the threads take in turn: their work varies over the atlas (a static
-    # split in halves left one of two threads waiting a quarter of the time).
-    with numba.parallel_chunksize(_TEXELS_PER_CHUNK):
-        _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, suspect)
-    flagged = np.flatnonzero(suspect)
-    texels, pair_views, points, depths = _suspect_pairs_kernel(
-        suspect, flagged, corners, barycentrics, vertices, cameras
-    )
-    if texels.size:
-        unblocked = ~rays_blocked(points, pair_views, depths)
-        texels, pair_views = texels[unblocked], pair_views[unblocked]
-    if texels.size:
-        starts = _texel_runs(texels, _RUNS)
-        with numba.parallel_chunksize(1):
-            _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
-    _normalise_kernel(values, weight)
-    return values, weight
+    def __init__(self, rig: CameraRig, atlas: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
+        self.rig, self.atlas = rig, atlas
+        num_texels, num_faces = atlas[0].shape[0], atlas[3].shape[0]
+        self.suspect = np.empty((num_texels, (rig.num_views + 7) // 8), np.uint8)
+        self.face_views = np.empty((num_faces, rig.num_views, _FACE_COLUMNS), np.float32)
+        self.surface_depth = np.empty((0, 0, 0), np.float32)
+
+    def __call__(
+        self,
+        frame: tuple[np.ndarray, np.ndarray],
+        views: tuple[np.ndarray, np.ndarray, np.ndarray],
+        occlusion: float,
+        alpha: float,
+        rays_blocked: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+        values: np.ndarray,
+        weight: np.ndarray,
+    ) -> None:
+        """One keyframe into values (T, C) and weight (T,) (float32, C-contiguous). frame: its vertices
+        (N, 3) and welded vertex normals (N, 3), float32 C-contiguous; views: images (V, H, W, C)
+        float32, mask (V, H, W) bool, depth (V, H, W) float32, strided or not. rays_blocked(points
+        (P, 3), views (P,), depths (P,)) -> (P,) bool casts the occlusion rays of the suspect pairs."""
+        corners, barycentrics, face_of_texel, faces = self.atlas
+        vertices, vertex_normals = frame
+        images, mask, depth = views
+        cameras, parameters = _camera_table(self.rig, images.shape[1], occlusion, alpha)
+        _face_views_kernel(faces, vertices, vertex_normals, cameras, parameters, self.face_views)
+        padded = (depth.shape[0], depth.shape[1] + 2, depth.shape[2] + 2)
+        if self.surface_depth.shape != padded:
+            self.surface_depth = np.empty(padded, np.float32)
+        _surface_depth_kernel(mask, depth, self.surface_depth)
+        texel_atlas, keyframe = (corners, barycentrics, face_of_texel), (vertices, vertex_normals, self.face_views)
+        pixels = (cameras, parameters, images, self.surface_depth)
+
+        values.fill(0.0)
+        weight.fill(0.0)
+        self.suspect.fill(0)
+        # Texels in chunks that the threads take in turn: their work varies over the atlas (a static
+        # split in halves left one of two threads waiting a quarter of the time).
+        with numba.parallel_chunksize(_TEXELS_PER_CHUNK):
+            _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, self.suspect)
+        flagged = np.flatnonzero(self.suspect)
+        texels, pair_views, points, depths = _suspect_pairs_kernel(
+            self.suspect, flagged, corners, barycentrics, vertices, cameras
+        )
+        if texels.size:
+            unblocked = ~rays_blocked(points, pair_views, depths)
+            texels, pair_views = texels[unblocked], pair_views[unblocked]
+        if texels.size:
+            starts = _texel_runs(texels, _RUNS)
+            with numba.parallel_chunksize(1):
+                _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
+        _normalise_kernel(values, weight)
 
 
 def _camera_table(rig: CameraRig, size: int, occlusion: float, alpha: float) -> tuple[np.ndarray, np.ndarray]:

@@ -94,6 +94,7 @@ def bake_keyframe_textures(
     coverage = torch.full((num_keyframes, size * size), COVERAGE_FILLED, dtype=torch.float32)
     seen = torch.zeros(num_keyframes, layout.num_texels, dtype=torch.bool)
     gather = KeyframeGather(views.rig, layout)
+    gathered = (torch.empty(layout.num_texels, 3), torch.empty(layout.num_texels))  # one keyframe's, reused
     with host_hooks.progress(2 * num_keyframes, "Baking UV textures") as progress:
         for k in range(num_keyframes):
             host_hooks.check_interrupted()
@@ -103,6 +104,7 @@ def bake_keyframe_textures(
                 views.rgb.mask[:, k],
                 views.rgb.depth[:, k],
                 alpha,
+                out=gathered,
             )
             seen[k] = weight > 0
             # Unseen texels have value 0, which they hold already.
