@@ -36,7 +36,7 @@ class BakeUVTextures(Tex4DNode):
         "the nearest keyframe's value; texels no keyframe sees are filled smoothly, and the gutters between UV "
         "charts take the colour of the nearest chart. Coverage: 1 = seen in this keyframe, 0.5 = taken from "
         "another keyframe, 0 = filled (or off the charts). Memory of the outputs: 16 bytes per texel per keyframe "
-        "(24 keyframes: 0.9 GB at 1536, 6.4 GB at 4096). The node shows each keyframe's texture beside its coverage."
+        "(24 keyframes: 0.9 GB at 1536, 6.4 GB at 4096; half that with fp16 intermediates). The node shows each keyframe's texture beside its coverage."
     )
     FUNCTION = "bake"
     RETURN_TYPES = ("IMAGE", "MASK")
@@ -141,7 +141,7 @@ class InterpolateTextures(Tex4DNode):
             )
         refuse_non_finite(textures, "keyframe_textures", "the node that made these textures produced NaN or infinity.")
         sequence = TextureSequence(
-            keyframe_textures=textures.float(),
+            keyframe_textures=textures if textures.dtype == torch.float16 else textures.float(),
             keyframe_indices=views.keyframes.long(),
             num_frames=views.mesh.num_frames,
             after_last=after_last,

@@ -6,7 +6,7 @@ import trimesh
 
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views.cameras import CameraRig, framed_rig
-from tex4d_core.views.gbuffer import depth_images, estimate_gbuffer_bytes, render_gbuffers
+from tex4d_core.views.gbuffer import SurfaceCaster, depth_images, estimate_gbuffer_bytes, render_gbuffers
 
 
 def sequence(vertex_frames, faces, uvs=None) -> MeshSequence:
@@ -201,6 +201,22 @@ def test_lean_buffer_matches_full_and_rendering_is_deterministic():
     assert not torch.equal(full.mask[:, 0], full.mask[:, 1]), "the keyframes differ"
 
 
+def test_surface_hits_are_the_full_buffers_hit_pixels():
+    shape = trimesh.creation.icosphere(subdivisions=3)
+    vertices = torch.tensor(shape.vertices, dtype=torch.float32)
+    frames = [vertices * torch.tensor([1.0 + 0.2 * i, 1.0, 1.0]) for i in range(3)]  # each frame wider
+    mesh = sequence(frames, shape.faces, uvs=(vertices[:, :2] + 1) / 2)
+    rig = framed_rig(mesh.vertices, (0.0, 90.0, 200.0), (0.0, 10.0, -30.0))
+    full = render_gbuffers(mesh, rig, [2, 0], 40)
+    caster = SurfaceCaster(mesh, rig, 40)
+    for k, hits in enumerate(map(caster.hits, [2, 0])):
+        mask = full.mask[:, k].reshape(-1)
+        assert torch.equal(hits.pixels, mask.nonzero()[:, 0])
+        assert torch.equal(hits.normals, full.normals[:, k].reshape(-1, 3)[mask])
+        assert torch.equal(hits.uv, full.uv[:, k].reshape(-1, 2)[mask])
+    assert not torch.equal(full.mask[:, 0], full.mask[:, 1]), "the frames differ"
+
+
 def test_memory_estimate_covers_the_buffers():
     shape = trimesh.creation.icosphere(subdivisions=2)
     mesh = sequence([shape.vertices], shape.faces, uvs=torch.zeros(len(shape.vertices), 2))
@@ -233,6 +249,7 @@ def test_depth_images_convention():
     assert image[1, 1, 1, 0] == pytest.approx(1.0)  # index 1 = view 0, keyframe 1 (view-major)
     assert image[2, 2, 2, 0] == pytest.approx(1.0) and image[3, 2, 2, 0] == pytest.approx(1.0)
     assert (image[~mask.reshape(4, 4, 4)] == 0).all()
+    assert image.stride(-1) == 0  # one grey channel shown three times: a third of the memory
 
 
 def test_camera_inside_a_closed_box_sees_a_wall_through_every_pixel():

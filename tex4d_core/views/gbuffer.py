@@ -8,7 +8,6 @@ One scene is built per keyframe and all views' rays are cast through it at once.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -16,6 +15,7 @@ import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import one_torch_thread
 from ..mesh import MeshSequence, vertex_normals
 from .cameras import CameraRig
 from .rendered_views import GBuffer
@@ -37,19 +37,6 @@ def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, 
     per_pixel = FULL_BYTES_PER_PIXEL + (UV_BYTES_PER_PIXEL if with_uv else 0) if full else LEAN_BYTES_PER_PIXEL
     transient = CAST_BYTES_PER_PIXEL + (SURFACE_BYTES_PER_PIXEL if full else 0)
     return num_views * image_size * image_size * (num_keyframes * per_pixel + transient)
-
-
-@contextlib.contextmanager
-def _one_torch_thread() -> Iterator[None]:
-    """Torch's idle OpenMP workers spin for a while after each parallel op and compete with the
-    ray caster's own threads (several times slower on 2 cores); the per-keyframe torch work here is
-    small gathers that need no threads."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 def raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor | np.ndarray):
@@ -136,6 +123,79 @@ def _surface_at_hits(
     return hit_faces, weights, normal, facing.abs().clamp(0, 1), uv
 
 
+@dataclass(frozen=True)
+class _Cast:
+    """One frame's rays through its scene: the rays cast (box by box), their hits and open3d's answer."""
+
+    boxes: _RayBoxes
+    rays: torch.Tensor  # (R, 6) origins and directions, in cast order
+    t_hit: torch.Tensor  # (R,) ray parameter of the hit, inf where the ray misses
+    hits: torch.Tensor  # (R,) bool
+    answer: dict  # open3d's cast_rays result (primitive ids, barycentrics, face normals)
+
+
+class _RayCaster:
+    """The rays of every camera of a rig at one image size, cast frame after frame through each
+    frame's own scene, only inside the box around the frame's projection."""
+
+    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
+        self.rig, self.size = rig, int(image_size)
+        self.faces = mesh.faces.detach().cpu().long()
+        self.faces_uint32 = np.ascontiguousarray(self.faces.numpy(), dtype=np.uint32)
+        self.used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
+        self.used_vertices[self.faces.reshape(-1)] = True
+        origins, directions = rig.rays(self.size)  # (V, H, W, 3)
+        self.rays = torch.cat([origins, directions], dim=-1)
+        forward = rig.rotations()[:, 2][:, None, None]
+        # camera z of origin + t * direction = depth_offset + t * depth_rate
+        self.depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
+        self.depth_rate = (directions * forward).sum(-1)
+
+    def cast(self, vertices: torch.Tensor) -> _Cast:
+        import open3d as o3d
+
+        boxes = _ray_boxes(self.rig, vertices[self.used_vertices], self.size)
+        rays = boxes.gather(self.rays)
+        answer = raycasting_scene(vertices, self.faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(rays.numpy()))
+        t_hit = torch.from_numpy(answer["t_hit"].numpy())
+        return _Cast(boxes, rays, t_hit, torch.isfinite(t_hit), answer)
+
+
+@dataclass(frozen=True)
+class SurfaceHits:
+    """What one frame's rays hit, one row per hit pixel, pixels in order (view, row, column)."""
+
+    pixels: torch.Tensor  # (P,) int64 index of each hit pixel among the (V, H, W) pixels, flattened, increasing
+    normals: torch.Tensor  # (P, 3) float32 interpolated unit normals, turned to face the camera
+    uv: torch.Tensor | None  # (P, 2) float32 interpolated UVs, when the mesh has them
+
+
+class SurfaceCaster:
+    """What every camera of a rig sees of a mesh sequence, frame by frame, at the hit pixels only: the
+    sparse form of a full G-buffer's normals and UVs, for work that needs no full buffer (the
+    preview). The rays are built once; frames may be cast from several threads at once (open3d
+    releases the GIL while it casts)."""
+
+    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
+        self.mesh = mesh
+        with one_torch_thread():  # the rays of every pixel: a few large ops
+            self._caster = _RayCaster(mesh, rig, image_size)
+        size = self._caster.size
+        self._pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
+        self._uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
+
+    def hits(self, frame: int) -> SurfaceHits:
+        vertices = self.mesh.vertices[int(frame)].detach().cpu().float()
+        cast = self._caster.cast(vertices)
+        hit_rays = cast.hits.nonzero()[:, 0]
+        towards_camera = -cast.rays[:, 3:].index_select(0, hit_rays)
+        _, _, normals, _, uv = _surface_at_hits(
+            cast.answer, hit_rays, vertices, self._caster.faces, towards_camera, self._uvs
+        )
+        # The cast holds the views in order and each box row-major: its hits come in pixel order.
+        return SurfaceHits(cast.boxes.gather(self._pixel_ids)[:, 0].index_select(0, hit_rays), normals, uv)
+
+
 def render_gbuffers(
     mesh: MeshSequence,
     rig: CameraRig,
@@ -150,21 +210,12 @@ def render_gbuffers(
     full=True also normals (the keyframe's interpolated vertex normals, turned to face the
     camera), cosine, face ids, barycentrics, and uv when the mesh has UVs.
     """
-    import open3d as o3d
-
     frames = [int(k) for k in (keyframes.tolist() if isinstance(keyframes, torch.Tensor) else keyframes)]
     if not frames:
         raise ValueError("render_gbuffers needs at least one keyframe")
     num_views, num_keyframes, size = rig.num_views, len(frames), int(image_size)
-    faces = mesh.faces.detach().cpu().long()
-    faces_uint32 = np.ascontiguousarray(faces.numpy(), dtype=np.uint32)
-
-    origins, directions = rig.rays(size)  # (V, H, W, 3)
-    rays = torch.cat([origins, directions], dim=-1)
-    forward = rig.rotations()[:, 2][:, None, None]
-    # camera z of origin + t * direction = depth_offset + t * depth_rate
-    depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
-    depth_rate = (directions * forward).sum(-1)
+    with one_torch_thread():  # the rays of every pixel: a few large ops
+        caster = _RayCaster(mesh, rig, size)
 
     shape = (num_views, num_keyframes, size, size)
     depth = torch.zeros(shape, dtype=torch.float32)
@@ -179,31 +230,32 @@ def render_gbuffers(
             uv=torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None,
         )
 
-    used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
-    used_vertices[faces.reshape(-1)] = True
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
-    with host_hooks.progress(num_keyframes, "G-buffers") as progress, _one_torch_thread():
+    # one torch thread: the per-keyframe torch work is small gathers beside the ray caster's own threads
+    with host_hooks.progress(num_keyframes, "G-buffers") as progress, one_torch_thread():
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
-            boxes = _ray_boxes(rig, frame_vertices[used_vertices], size)
-            cast = boxes.gather(rays)
-            hit = raycasting_scene(frame_vertices, faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(cast.numpy()))
-            t_hit = torch.from_numpy(hit["t_hit"].numpy())
-            hits = torch.isfinite(t_hit)
+            cast = caster.cast(frame_vertices)
             # Box by box, dense writes: far cheaper than scattering every hit to its pixel.
-            for view, rows, cols, span in boxes.spans():
-                box_hits = hits[span].view(rows.stop - rows.start, -1)
+            for view, rows, cols, span in cast.boxes.spans():
+                box_hits = cast.hits[span].view(rows.stop - rows.start, -1)
                 mask[view, k, rows, cols] = box_hits
                 depth[view, k, rows, cols] = torch.where(
                     box_hits,
-                    depth_offset[view, rows, cols] + t_hit[span].view_as(box_hits) * depth_rate[view, rows, cols],
+                    caster.depth_offset[view, rows, cols]
+                    + cast.t_hit[span].view_as(box_hits) * caster.depth_rate[view, rows, cols],
                     0.0,
                 )
             if full:
-                hit_rays = hits.nonzero()[:, 0]
+                hit_rays = cast.hits.nonzero()[:, 0]
                 surface = _surface_at_hits(
-                    hit, hit_rays, frame_vertices, faces, -cast[:, 3:].index_select(0, hit_rays), uvs
+                    cast.answer,
+                    hit_rays,
+                    frame_vertices,
+                    caster.faces,
+                    -cast.rays[:, 3:].index_select(0, hit_rays),
+                    uvs,
                 )
                 # The cast holds the views in order and each box row-major, so the hits come in
                 # the order of the keyframe's mask pixels.
@@ -218,22 +270,30 @@ def render_gbuffers(
     return GBuffer(image_size=size, depth=depth, mask=mask, **surface)
 
 
-def depth_images(depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1) -> torch.Tensor:
+def depth_images(
+    depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1, dtype: torch.dtype = torch.float32
+) -> torch.Tensor:
     """(V, K, H, W) depth and mask -> ComfyUI IMAGE (V*K, H, W, 3), view-major, in the depth
     ControlNet convention: inverse depth, near = white, background 0.
 
     Each view is normalised over its foreground in all its keyframes (so its video does not
     flicker): the nearest point is 1, the farthest `far_level`, which keeps the far side of
     the object distinct from the background.
+
+    The three channels are one grey level: the image is a read-only expanded view of one channel
+    (a third of the memory: 1.6 GB instead of 5 GB for 7 views x 100 keyframes at 768 px).
     """
     num_views, num_keyframes, height, width = depth.shape
-    images = torch.zeros(num_views, num_keyframes, height, width, 3, dtype=torch.float32, device=depth.device)
-    for view in range(num_views):  # one view at a time keeps the temporaries small
-        foreground = mask[view]
-        inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
-        if inverse.numel() == 0:
-            continue
-        near, far = inverse.max(), inverse.min()
-        fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
-        images[view][foreground] = (far_level + (1.0 - far_level) * fraction)[:, None].expand(-1, 3)
-    return images.reshape(num_views * num_keyframes, height, width, 3)
+    grey = torch.zeros(num_views, num_keyframes, height, width, dtype=torch.float32, device=depth.device)
+    # gathers of the foreground (a few percent of the pixels) on one thread: 7 x 24 views at 768 px
+    # (three-channel images then) took 1.0 s on one, 1.3-4.5 s on two under load
+    with one_torch_thread():
+        for view in range(num_views):  # one view at a time keeps the temporaries small
+            foreground = mask[view]
+            inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
+            if inverse.numel() == 0:
+                continue
+            near, far = inverse.max(), inverse.min()
+            fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
+            grey[view][foreground] = far_level + (1.0 - far_level) * fraction
+    return grey.to(dtype).reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)
