@@ -3,10 +3,12 @@
 Paper shape: 24 keyframes (72 frames, interval 3), 7 views, 768 x 768 RGB views, 1536^2 texture.
 The decoded views are stood in for by the views' own depth images (the bake's cost does not depend
 on what the pixels show). Prints: G-buffer time, layout rasterisation, per-keyframe gather
-(depth-tested gather), fill (nearest keyframe, pull-push, gutters), total, coverage, peak memory.
+(depth-tested gather), fill (nearest keyframe, pull-push, gutters), total, coverage, peak memory,
+and the occlusion rays one keyframe casts. A mesh without UVs (the built-in demos) is unwrapped first.
 
     python benchmarks/bake_benchmark.py            # paper shape, CesiumMan from the shared assets
     python benchmarks/bake_benchmark.py --keyframes 4 --view-size 256 --texture-size 512
+    python benchmarks/bake_benchmark.py --mesh "demo: waving figure"
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tex4d_core.host_hooks import LibraryHost, use_host  # noqa: E402
 from tex4d_core.mesh.mesh_loading import load_mesh_sequence  # noqa: E402
+from tex4d_core.sync import KeyframeGather  # noqa: E402
 from tex4d_core.texture.bake import COVERAGE_BORROWED, COVERAGE_SEEN, bake_keyframe_textures  # noqa: E402
+from tex4d_core.uv import unwrap_uvs  # noqa: E402
 from tex4d_core.uv.uv_raster import rasterize_uv_layout  # noqa: E402
 from tex4d_core.views import Views  # noqa: E402
 from tex4d_core.views.cameras import framed_rig  # noqa: E402
@@ -63,6 +67,7 @@ def main() -> None:
     args = parser.parse_args()
 
     mesh = load_mesh_sequence(args.mesh, frame_count=args.keyframes * args.interval, loop=True)
+    mesh = unwrap_uvs(mesh).mesh if mesh.uvs is None else mesh
     keyframes = keyframe_indices(mesh.num_frames, args.interval)
     rig = framed_rig(mesh.vertices)
     print(
@@ -113,6 +118,9 @@ def main() -> None:
         f"(views' images alone {images.numel() * 4 / 2**30:.2f} GiB, output {textures.numel() * 4 / 2**30:.2f} + "
         f"{coverage.numel() * 4 / 2**30:.2f} GiB)"
     )
+    gather = KeyframeGather(rig, layout)
+    gather(mesh.vertices[int(keyframes[0])], images[0::num_keyframes], rgb.mask[:, 0], rgb.depth[:, 0], args.alpha)
+    print(f"occlusion rays of keyframe 0: {gather.rays_cast} ({layout.num_texels} chart texels, {rig.num_views} views)")
 
 
 if __name__ == "__main__":
