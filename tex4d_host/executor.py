@@ -1,7 +1,7 @@
 """Running a validated prompt: the nodes the output nodes need, upstream first, each once, reusing the cache.
 
 With keep_outputs=False (the command line: one run per process, like ComfyUI's --cache-none) nothing
-is cached and a node's outputs are let go as soon as the last node that reads them has run, so a
+is cached and each output is let go as soon as the last node that reads it has run, so a
 long run holds only the outputs still ahead of it (the views and their decoded images, not also
 every depth preview and mask made on the way)."""
 
@@ -107,19 +107,32 @@ def execute_prompt(
             if result.ui is not None:
                 ui[node_id] = result.ui
             if not keep_outputs:
-                for done in [done for done in outputs if last_reader.get(done, node_id) == node_id]:
-                    del outputs[done]
+                _let_go_of_read_outputs(outputs, last_reader, node_id)
             del result
     return ExecutionResult(outputs, ui, tuple(executed), tuple(reused))
 
 
-def _last_readers(prompt: Mapping[str, Mapping], order: list[str]) -> dict[str, str]:
-    """node id -> the last node in `order` that reads one of its outputs (nodes nobody reads are absent)."""
-    readers: dict[str, str] = {}
+def _last_readers(prompt: Mapping[str, Mapping], order: list[str]) -> dict[tuple[str, int], str]:
+    """(node id, output slot) -> the last node in `order` that reads it (slots nobody reads are absent)."""
+    readers: dict[tuple[str, int], str] = {}
     for node_id in order:
-        for _, origin, _ in node_links(prompt[node_id]):
-            readers[origin] = node_id
+        for _, origin, slot in node_links(prompt[node_id]):
+            readers[(origin, slot)] = node_id
     return readers
+
+
+def _let_go_of_read_outputs(outputs: dict[str, tuple], last_reader: Mapping[tuple[str, int], str], ran: str) -> None:
+    """After node `ran`: every output slot whose last reader it was, or that nobody reads, becomes None
+    (a node's views stay while its unread depth previews go); a node with no slot left is dropped."""
+    for node_id in list(outputs):
+        kept = tuple(
+            None if last_reader.get((node_id, slot), ran) == ran else value
+            for slot, value in enumerate(outputs[node_id])
+        )
+        if all(value is None for value in kept):
+            del outputs[node_id]
+        else:
+            outputs[node_id] = kept
 
 
 def _check_before(before_node, node_id, class_type, completed) -> None:

@@ -108,6 +108,16 @@ def test_without_keeping_outputs_each_is_let_go_after_its_last_reader(toy, cache
     assert result.outputs == {} and run(TWO_TENSORS, toy, cache, tmp_path).cached == ()
 
 
+def test_an_output_nobody_reads_is_let_go_while_its_nodes_other_outputs_are_read(toy, cache, tmp_path):
+    prompt = api(
+        ("1", "ToyTensorPair", {}),
+        ("2", "ToyTensorSink", {"tensor": ["1", 0]}),
+        ("3", "ToyTensorSink", {"tensor": ["1", 0]}),
+    )
+    assert run(prompt, toy, cache, tmp_path, keep_outputs=False).ui["3"] == {"alive": [1]}
+    assert run(prompt, toy, cache, tmp_path).ui["3"] == {"alive": [2]}
+
+
 def test_keeping_outputs_holds_every_output_for_the_cache(toy, cache, tmp_path):
     result = run(TWO_TENSORS, toy, cache, tmp_path)
     assert result.ui["4"] == {"alive": [2]} and result.outputs["3"][0].shape == (20,)

@@ -251,6 +251,23 @@ class ToyTensor:
         return (tensor,)
 
 
+class ToyTensorPair:
+    """Two tensors, as a node with a main output and a preview output."""
+
+    CATEGORY = "Toy"
+    RETURN_TYPES = ("TOY_TENSOR", "TOY_TENSOR")
+    FUNCTION = "run"
+
+    @classmethod
+    def INPUT_TYPES(cls):
+        return {"required": {}}
+
+    def run(self):
+        pair = (torch.zeros(3), torch.zeros(5))
+        TENSORS.extend(weakref.ref(tensor) for tensor in pair)
+        return pair
+
+
 class ToyTensorSink:
     """An output node that reports how many ToyTensor tensors are still alive when it runs."""
 
@@ -281,6 +298,7 @@ _CLASSES = [
     ToySlowWriter,
     ToyFailing,
     ToyTensor,
+    ToyTensorPair,
     ToyTensorSink,
 ]
 NODE_CLASS_MAPPINGS = {cls.__name__: cls for cls in _CLASSES}
