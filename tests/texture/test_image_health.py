@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from tex4d_core.errors import Tex4DInputError
-from tex4d_core.texture import one_colour, refuse_non_finite, warn_if_one_colour
+from tex4d_core.texture import image_health, one_colour, refuse_non_finite, warn_if_one_colour
 
 
 def test_finite_images_pass_and_any_non_finite_value_is_counted():
@@ -26,6 +26,15 @@ def test_finite_values_whose_sum_overflows_pass():
     huge[0, 1, 1, 2] = float("nan")
     with pytest.raises(Tex4DInputError, match="1 of its 12 values"):
         refuse_non_finite(huge, "images", "unused")
+
+
+def test_float16_batches_whose_sum_overflows_pass_and_bad_values_are_counted_in_chunks(monkeypatch):
+    monkeypatch.setattr(image_health, "COUNT_CHUNK_VALUES", 1000)
+    ones = torch.ones(40, 40, 50, 3, dtype=torch.float16)  # 240000 values: their float16 sum is infinite
+    refuse_non_finite(ones, "images", "unused")
+    ones[3, 2, 1, 0] = ones[39, 39, 49, 2] = float("inf")
+    with pytest.raises(Tex4DInputError, match="2 of its 240000 values"):
+        refuse_non_finite(ones, "images", "unused")
 
 
 def test_one_colour_reads_every_pixel_when_a_sample_agrees():

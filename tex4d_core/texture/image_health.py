@@ -17,18 +17,23 @@ from ..errors import Tex4DInputError
 LOG = logging.getLogger(__name__)
 ONE_COLOUR_TOLERANCE = 1.0 / 255.0  # below one 8-bit step: the same colour once saved
 ONE_COLOUR_SAMPLE = 4096  # pixels looked at first
+# Values counted at a time when some are NaN or infinite: a mask of a long sequence's views would take gigabytes.
+COUNT_CHUNK_VALUES = 1 << 24
 
 
 def refuse_non_finite(images: torch.Tensor, input_name: str, likely_cause: str) -> None:
     """Tex4DInputError when any value of `images` is NaN or infinite."""
-    # A NaN or an infinity makes the sum NaN or infinite, so a finite sum clears the batch in one
-    # read without a mask the batch's size; a sum that overflowed is checked value by value.
-    if bool(torch.isfinite(images.sum())):
+    values = images.detach()
+    if values.numel() == 0:
         return
-    finite = torch.isfinite(images)
-    if bool(finite.all()):
+    # A NaN makes the minimum and maximum NaN, an infinity one of them infinite: one read, no mask
+    # and no sum that could overflow (float16 sums do).
+    low, high = torch.aminmax(values)
+    if bool(torch.isfinite(low) & torch.isfinite(high)):
         return
-    bad = int((~finite).sum())
+    rows = values.reshape(-1, *values.shape[-1:])  # a view: images are often expanded
+    chunk_rows = max(1, COUNT_CHUNK_VALUES // max(1, rows.shape[-1]))
+    bad = sum(chunk.numel() - int(torch.isfinite(chunk).sum()) for chunk in rows.split(chunk_rows))
     raise Tex4DInputError(
         input_name,
         f"{bad} of its {images.numel()} values are NaN or infinite, so no image can be made from them.",
@@ -44,7 +49,7 @@ def one_colour(images: torch.Tensor) -> tuple[float, ...] | None:
     # Colours that already differ in a sample of the pixels settle it without reading them all.
     sample = pixels[:: max(1, pixels.shape[0] // ONE_COLOUR_SAMPLE)]
     for candidates in (sample, pixels):
-        low, high = candidates.float().amin(0), candidates.float().amax(0)
+        low, high = candidates.amin(0).float(), candidates.amax(0).float()
         if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
             return None
     return tuple(round(float(v), 3) for v in (low + high) / 2)
