@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from tests.devices import DEVICES, DeviceHost
+from tex4d_core.backends import analytic_prior
 from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
 from tex4d_core.backends.gaussian_field import build_video_field
 from tex4d_core.errors import Tex4DInputError
@@ -88,6 +89,16 @@ def synthetic_views(num_views=2, num_keyframes=3, size=6, compression=2):
         mask=mask.repeat_interleave(compression, 2).repeat_interleave(compression, 3),
     )
     return Views(mesh=mesh, rig=rig, keyframes=torch.arange(num_keyframes), latent=latent, rgb=rgb)
+
+
+def test_mean_latent_is_the_same_point_by_point_and_in_chunks(monkeypatch):
+    prior = AnalyticPriorDenoiser()
+    uv, times = torch.rand(3, 50, 2), torch.rand(3, 1).expand(3, 50)
+    whole = prior.mean_latent(uv, times, "a red fox")
+    monkeypatch.setattr(analytic_prior, "MEAN_CHUNK_POINTS", 7)
+    assert torch.equal(prior.mean_latent(uv, times, "a red fox"), whole)
+    one_by_one = torch.stack([prior.mean_latent(uv[i, j], times[i, j], "a red fox") for i in range(3) for j in range(50)])
+    assert torch.allclose(one_by_one.view(3, 50, -1), whole, atol=1e-6)
 
 
 def test_prior_renders_its_mean_texture_into_each_view():

@@ -52,6 +52,7 @@ SCHEDULES = {
 DECODE_GAIN = 0.25
 MEAN_TEXTURE_WAVES = 6
 MAX_WAVE_NUMBER = 3  # cycles across the unit UV square: a smooth mean
+MEAN_CHUNK_POINTS = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,10 +130,18 @@ class AnalyticPriorDenoiser(Denoiser):
     def mean_latent(self, uv: torch.Tensor, time_fraction: torch.Tensor, prompt: str = "") -> torch.Tensor:
         """Mean texture at UVs (..., 2) and times (...) in 0..1 (first to last keyframe) -> (..., C)."""
         numbers, phases = self._waves(prompt)
-        angle = 2 * math.pi * torch.einsum("...d,cjd->...cj", uv.double(), numbers) + phases
-        base = self.mean_amplitude * math.sqrt(2.0 / MEAN_TEXTURE_WAVES) * torch.cos(angle).sum(-1)
-        drift = self.appearance_drift * (time_fraction.double()[..., None] - 0.5) * self.drift_direction().double()
-        return (base + drift).float()
+        drift_direction = self.drift_direction().double()
+        flat_uv, flat_time = uv.reshape(-1, 2), time_fraction.expand(uv.shape[:-1]).reshape(-1)
+        mean = torch.empty(flat_uv.shape[0], self.latent_channels, device=uv.device)
+        # A chunk of points at a time: the waves' angles are C x J float64 values a point (3 GB for
+        # the latent views of 100 keyframes at once).
+        for start in range(0, flat_uv.shape[0], MEAN_CHUNK_POINTS):
+            rows = slice(start, start + MEAN_CHUNK_POINTS)
+            angle = 2 * math.pi * torch.einsum("pd,cjd->pcj", flat_uv[rows].double(), numbers) + phases
+            base = self.mean_amplitude * math.sqrt(2.0 / MEAN_TEXTURE_WAVES) * torch.cos(angle).sum(-1)
+            drift = self.appearance_drift * (flat_time[rows].double()[:, None] - 0.5) * drift_direction
+            mean[rows] = (base + drift).float()
+        return mean.view(*uv.shape[:-1], self.latent_channels)
 
     def mean_texture(self, layout: TexelLayout, num_keyframes: int, prompt: str = "") -> torch.Tensor:
         """(K, T, C) prior mean at the texel centres of `layout` for each keyframe."""
