@@ -210,7 +210,8 @@ class AnalyticPriorDenoiser(Denoiser):
         rgb = self._to_rgb(latents).flatten(0, 1)
         if self.spatial_compression > 1:
             rgb = F.interpolate(rgb, scale_factor=self.spatial_compression, mode="bilinear", align_corners=False)
-        return rgb.clamp(0, 1).unflatten(0, (batch, frames)).permute(0, 1, 3, 4, 2).contiguous()
+        # in place and not made contiguous: a view's video at 768 px is 0.7 GB a copy at 100 keyframes
+        return rgb.clamp_(0, 1).unflatten(0, (batch, frames)).permute(0, 1, 3, 4, 2)
 
     def preview(self, latents: torch.Tensor) -> torch.Tensor:
         return self._to_rgb(latents).clamp(0, 1).permute(0, 1, 3, 4, 2)
