@@ -12,7 +12,7 @@ with the ratios; the load average is printed before and after (the machine may b
 
 --frames N gives the demo mesh N frames (300 at interval 3: 100 keyframes); --lean runs this checkout
 as the command line does with --fp16-intermediates (float16 images between nodes, each output let go
-after its last reader), for long sequences.
+after its last reader, freed memory given back at once: tex4d_host.freed_memory), for long sequences.
 
     python benchmarks/example_workflow_benchmark.py [--resolution 512] [--baseline ../wt-base]
     python benchmarks/example_workflow_benchmark.py --resolution 768 --frames 300 --lean
@@ -121,6 +121,11 @@ def run_here(checkout: Path, resolution: int, frames: int, lean: bool) -> dict:
     from tex4d_host import HeadlessHost, load_pack, run_workflow
     from tex4d_host.progress_display import ConsoleProgress
 
+    if lean:
+        from tex4d_host.freed_memory import give_large_blocks_back_when_freed
+
+        give_large_blocks_back_when_freed()
+
     model_seconds = time_model_calls(load_pack(checkout).module_name)
     memory = PeakMemory()
     stages: dict[str, list[float]] = {}
@@ -140,7 +145,8 @@ def run_here(checkout: Path, resolution: int, frames: int, lean: bool) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         start, cpu = time.perf_counter(), cpu_seconds()
         folders = (Path(scratch) / "output", Path(scratch) / "input", Path(scratch) / "temp")
-        # lean: as the command line runs with --fp16-intermediates (outputs let go after their last reader)
+        # lean: as the command line runs with --fp16-intermediates (outputs let go after their last
+        # reader, freed blocks given back at once)
         host = HeadlessHost(*folders, fp16_intermediates=True, console=Recorder()) if lean else None
         result = run_workflow(
             example_file(checkout),

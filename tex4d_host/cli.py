@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from .errors import HostError, NodeExecutionError, WorkflowValidationError
+from .freed_memory import give_large_blocks_back_when_freed
 from .headless_host import HeadlessHost
 from .overrides import parse_assignment
 from .pack_loader import load_pack
@@ -71,6 +72,7 @@ def _overrides(assignments: list[str]) -> dict[str, str]:
 
 
 def _command_run(args) -> int:
+    give_large_blocks_back_when_freed()
     console = ConsoleProgress(sys.stderr)
     host = HeadlessHost(
         args.output_dir,
