@@ -31,7 +31,8 @@ from tex4d_core.uv import unwrap_uvs  # noqa: E402
 from tex4d_core.uv.uv_raster import rasterize_uv_layout  # noqa: E402
 from tex4d_core.views import Views  # noqa: E402
 from tex4d_core.views.cameras import framed_rig  # noqa: E402
-from tex4d_core.views.gbuffer import depth_images, render_gbuffers  # noqa: E402
+from tex4d_core.views.depth_image import depth_images  # noqa: E402
+from tex4d_core.views.gbuffer import render_gbuffers  # noqa: E402
 from tex4d_core.views.keyframes import keyframe_indices  # noqa: E402
 
 DEFAULT_MESH = Path(__file__).resolve().parents[2] / "shared" / "assets" / "CesiumMan.glb"

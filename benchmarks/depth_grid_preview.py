@@ -24,7 +24,7 @@ from tex4d_core.mesh.demo_meshes import demo_names  # noqa: E402
 from tex4d_core.mesh.mesh_loading import load_mesh_sequence  # noqa: E402
 from tex4d_core.uv.uv_unwrap import unwrap_uvs  # noqa: E402
 from tex4d_core.views.camera_rig_spec import PAPER_RIG  # noqa: E402
-from tex4d_core.views.gbuffer import depth_images  # noqa: E402
+from tex4d_core.views.depth_image import depth_images  # noqa: E402
 from tex4d_core.views.render_views import render_views  # noqa: E402
 
 GAP = 2  # pixels of white between tiles

@@ -6,7 +6,8 @@ import trimesh
 
 from tex4d_core.mesh.mesh_sequence import MeshSequence
 from tex4d_core.views.cameras import CameraRig, framed_rig
-from tex4d_core.views.gbuffer import SurfaceCaster, depth_images, estimate_gbuffer_bytes, render_gbuffers
+from tex4d_core.views.depth_image import depth_images
+from tex4d_core.views.gbuffer import SurfaceCaster, estimate_gbuffer_bytes, render_gbuffers
 
 
 def sequence(vertex_frames, faces, uvs=None) -> MeshSequence:

@@ -8,7 +8,8 @@ frame, the surface at each hit pixel only (SurfaceCaster, SurfaceHits), for work
 
 from .camera_rig_spec import PAPER_PRESET, PAPER_RIG, PROJECTIONS, RIG_PRESETS, rig_spec
 from .cameras import CameraRig, framed_rig
-from .gbuffer import SurfaceCaster, SurfaceHits, depth_images, estimate_gbuffer_bytes, raycasting_scene, render_gbuffers
+from .depth_image import depth_images
+from .gbuffer import SurfaceCaster, SurfaceHits, estimate_gbuffer_bytes, raycasting_scene, render_gbuffers
 from .keyframes import keyframe_indices
 from .render_views import render_views
 from .rendered_views import GBuffer, Views

@@ -268,32 +268,3 @@ def render_gbuffers(
     depth, mask = depth.to(device), mask.to(device)
     surface = {name: None if tensor is None else tensor.to(device) for name, tensor in surface_outputs.items()}
     return GBuffer(image_size=size, depth=depth, mask=mask, **surface)
-
-
-def depth_images(
-    depth: torch.Tensor, mask: torch.Tensor, far_level: float = 0.1, dtype: torch.dtype = torch.float32
-) -> torch.Tensor:
-    """(V, K, H, W) depth and mask -> ComfyUI IMAGE (V*K, H, W, 3), view-major, in the depth
-    ControlNet convention: inverse depth, near = white, background 0.
-
-    Each view is normalised over its foreground in all its keyframes (so its video does not
-    flicker): the nearest point is 1, the farthest `far_level`, which keeps the far side of
-    the object distinct from the background.
-
-    The three channels are one grey level: the image is a read-only expanded view of one channel
-    (a third of the memory: 1.6 GB instead of 5 GB for 7 views x 100 keyframes at 768 px).
-    """
-    num_views, num_keyframes, height, width = depth.shape
-    grey = torch.zeros(num_views, num_keyframes, height, width, dtype=torch.float32, device=depth.device)
-    # gathers of the foreground (a few percent of the pixels) on one thread: 7 x 24 views at 768 px
-    # (three-channel images then) took 1.0 s on one, 1.3-4.5 s on two under load
-    with one_torch_thread():
-        for view in range(num_views):  # one view at a time keeps the temporaries small
-            foreground = mask[view]
-            inverse = 1.0 / depth[view][foreground].float().clamp_min(1e-12)
-            if inverse.numel() == 0:
-                continue
-            near, far = inverse.max(), inverse.min()
-            fraction = (inverse - far) / (near - far) if near > far else torch.ones_like(inverse)
-            grey[view][foreground] = far_level + (1.0 - far_level) * fraction
-    return grey.to(dtype).reshape(num_views * num_keyframes, height, width, 1).expand(-1, -1, -1, 3)
