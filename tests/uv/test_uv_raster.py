@@ -7,6 +7,7 @@ import torch
 from tests.uv_test_meshes import latlong_sphere, plane, uv_soup
 from tex4d_core.errors import Tex4DInputError
 from tex4d_core.mesh.mesh_sequence import MeshSequence
+from tex4d_core.uv import uv_raster
 from tex4d_core.uv.uv_raster import nearest_texel_of_uv, rasterize_uv_layout
 
 
@@ -176,3 +177,23 @@ def test_mesh_without_uvs_is_a_clear_input_error():
     bare = MeshSequence(vertices=mesh.vertices, faces=mesh.faces, fps=24.0, frame_times=mesh.frame_times, name="bare")
     with pytest.raises(Tex4DInputError, match="UnwrapUV"):
         rasterize_uv_layout(bare, 64)
+
+
+@pytest.mark.parametrize(
+    "mesh, size",
+    [
+        (latlong_sphere(), 256),
+        (uv_soup(plane(6, 6, uv_jitter=0.02)), 64),
+        (single_triangle([[0.1, 0.2], [0.5, 0.6], [0.3, 0.4]]), 16),  # degenerate
+        (single_triangle([[-0.5, 1.2], [1.3, 0.5], [1.2, -0.7]]), 32),  # reaching far past the edges
+        (single_triangle([[5.0, -3.0], [6.0, -3.0], [5.0, -2.0]]), 1024),  # its distances saturate
+    ],
+    ids=["sphere", "soup", "sliver", "oversized", "far-outside"],
+)
+def test_compiled_and_torch_searches_give_the_same_layout(mesh, size, monkeypatch):
+    assert uv_raster._layout_kernel() is not None  # numba is installed here
+    compiled = rasterize_uv_layout(mesh, size)
+    monkeypatch.setattr(uv_raster, "_layout_kernel", lambda: None)
+    torch_form = rasterize_uv_layout(mesh, size)
+    for field in ("texel_index", "face_ids", "barycentrics", "lookup"):
+        assert torch.equal(getattr(compiled, field), getattr(torch_form, field)), field

@@ -8,6 +8,8 @@ In continuous texel coordinates x = u * S, y = (1 - v) * S a texel is the unit s
 
 from __future__ import annotations
 
+import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,15 +164,22 @@ def rasterize_uv_layout(mesh: MeshSequence, texture_size: int) -> TexelLayout:
     best_key = torch.full((size * size,), _NO_FACE, dtype=torch.int64)
     best_face = torch.zeros(size * size, dtype=torch.int64)
     best_weights = torch.zeros(size * size, 3, dtype=torch.float32)
-    face, row, col0, col1 = _row_spans(corner_x, corner_y, size)
-    for span in _batches(col1 - col0 + 1):
-        texel, texel_face, key, weights = _touching_texels(
-            corner_x, corner_y, face[span], row[span], col0[span], col1[span], size
+    kernel = _layout_kernel()
+    if kernel is not None:
+        kernel.nearest_faces(
+            corner_x.contiguous().numpy(),
+            corner_y.contiguous().numpy(),
+            size,
+            TOUCH_TOLERANCE_TEXELS,
+            _DISTANCE_QUANTUM,
+            float(_MAX_QUANTA),
+            _FACE_BITS,
+            best_key.numpy(),
+            best_face.numpy(),
+            best_weights.numpy(),
         )
-        best_key.scatter_reduce_(0, texel, key, reduce="amin")
-        won = key == best_key[texel]
-        best_face[texel[won]] = texel_face[won]
-        best_weights[texel[won]] = weights[won]
+    else:
+        _nearest_faces_torch(corner_x, corner_y, size, best_key, best_face, best_weights)
 
     texel_index = (best_key != _NO_FACE).nonzero()[:, 0]
     lookup = torch.full((size * size,), -1, dtype=torch.int64)
@@ -188,7 +197,34 @@ def rasterize_uv_layout(mesh: MeshSequence, texture_size: int) -> TexelLayout:
 # The choice of face per texel minimises key = quantised distance << _FACE_BITS | face id.
 _FACE_BITS = 36
 _DISTANCE_QUANTUM = 1e-6  # texels
+# Saturating the distance (at 67 texels, reached only by UVs far outside the texture) keeps the key in range.
+_MAX_QUANTA = 2 ** (62 - _FACE_BITS)
 _NO_FACE = torch.iinfo(torch.int64).max
+
+
+@functools.cache
+def _layout_kernel():
+    """The uv.layout_kernel module, or None where numba cannot be loaded (the torch form then runs)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            from . import layout_kernel
+    except Exception:  # missing or broken numba
+        return None
+    return layout_kernel
+
+
+def _nearest_faces_torch(corner_x, corner_y, size: int, best_key, best_face, best_weights) -> None:
+    """layout_kernel.nearest_faces as torch ops, over batches of (face, texel) candidates."""
+    face, row, col0, col1 = _row_spans(corner_x, corner_y, size)
+    for span in _batches(col1 - col0 + 1):
+        texel, texel_face, key, weights = _touching_texels(
+            corner_x, corner_y, face[span], row[span], col0[span], col1[span], size
+        )
+        best_key.scatter_reduce_(0, texel, key, reduce="amin")
+        won = key == best_key[texel]
+        best_face[texel[won]] = texel_face[won]
+        best_weights[texel[won]] = weights[won]
 
 
 def _row_spans(corner_x: torch.Tensor, corner_y: torch.Tensor, size: int):
@@ -257,8 +293,7 @@ def _touching_texels(corner_x, corner_y, face, row, col0, col1, size: int):
     relative_x = (corner_x[face] - (col.double()[:, None] + 0.5)).float()
     relative_y = (corner_y[face] - (row.double()[:, None] + 0.5)).float()
     distance, weights = _nearest_point_to_origin(relative_x, relative_y)
-    # Saturating the distance (at 67 texels, reached only by UVs far outside the texture) keeps the key in range.
-    quanta = (distance.double() / _DISTANCE_QUANTUM).round().clamp_max(2 ** (62 - _FACE_BITS)).long()
+    quanta = (distance.double() / _DISTANCE_QUANTUM).round().clamp_max(_MAX_QUANTA).long()
     key = quanta << _FACE_BITS | face
     return row * size + col, face, key, weights
 
