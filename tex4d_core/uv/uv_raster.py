@@ -8,14 +8,13 @@ In continuous texel coordinates x = u * S, y = (1 - v) * S a texel is the unit s
 
 from __future__ import annotations
 
-import functools
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ..errors import Tex4DInputError
+from ..kernel_modules import kernel_module
 from ..mesh import MeshSequence, vertex_normals
 
 # A UV this close to a texel (in texels) counts as touching it: the per-pixel UVs the
@@ -202,16 +201,9 @@ _MAX_QUANTA = 2 ** (62 - _FACE_BITS)
 _NO_FACE = torch.iinfo(torch.int64).max
 
 
-@functools.cache
 def _layout_kernel():
     """The uv.layout_kernel module, or None where numba cannot be loaded (the torch form then runs)."""
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from . import layout_kernel
-    except Exception:  # missing or broken numba
-        return None
-    return layout_kernel
+    return kernel_module("uv.layout_kernel")
 
 
 def _nearest_faces_torch(corner_x, corner_y, size: int, best_key, best_face, best_weights) -> None:

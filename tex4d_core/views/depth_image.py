@@ -6,12 +6,10 @@ numba cannot be loaded, the same arithmetic runs as torch ops, a view at a time.
 
 from __future__ import annotations
 
-import functools
-import warnings
-
 import torch
 
 from ..cpu_threads import one_torch_thread
+from ..kernel_modules import kernel_module
 
 
 def depth_images(
@@ -56,13 +54,6 @@ def _grey_levels_torch(depth: torch.Tensor, mask: torch.Tensor, far_level: float
     return grey
 
 
-@functools.cache
 def _depth_image_kernel():
     """The views.depth_image_kernel module, or None where numba cannot be loaded."""
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from . import depth_image_kernel
-    except Exception:  # missing or broken numba: the torch form gives the same images
-        return None
-    return depth_image_kernel
+    return kernel_module("views.depth_image_kernel")
