@@ -97,7 +97,9 @@ def test_mean_latent_is_the_same_point_by_point_and_in_chunks(monkeypatch):
     whole = prior.mean_latent(uv, times, "a red fox")
     monkeypatch.setattr(analytic_prior, "MEAN_CHUNK_POINTS", 7)
     assert torch.equal(prior.mean_latent(uv, times, "a red fox"), whole)
-    one_by_one = torch.stack([prior.mean_latent(uv[i, j], times[i, j], "a red fox") for i in range(3) for j in range(50)])
+    one_by_one = torch.stack(
+        [prior.mean_latent(uv[i, j], times[i, j], "a red fox") for i in range(3) for j in range(50)]
+    )
     assert torch.allclose(one_by_one.view(3, 50, -1), whole, atol=1e-6)
 
 
