@@ -1,11 +1,15 @@
-"""Worker threads: results in order, progress and interruption on the calling thread, one torch thread each."""
+"""Worker threads: results in order, progress and interruption on the calling thread, one torch thread each;
+kernel modules load where numba does, and without it are None after one warning per process."""
 
+import sys
 import threading
 import time
+import warnings
 
 import pytest
 import torch
 
+from tex4d_core import cpu_threads
 from tex4d_core.cpu_threads import map_on_workers, one_torch_thread
 from tex4d_core.errors import Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
@@ -72,3 +76,24 @@ def test_workers_run_in_the_callers_inference_mode(inference):
         frames = torch.zeros(4, 3)  # an inference tensor under inference mode: in-place writes need it too
         modes = map_on_workers(lambda index: (frames[index].fill_(index), torch.is_inference_mode_enabled())[1], 4)
     assert modes == [inference] * 4 and frames[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0]
+
+
+@pytest.fixture
+def fresh_numba_check():
+    cpu_threads._numba_loads.cache_clear()
+    yield
+    cpu_threads._numba_loads.cache_clear()
+
+
+def test_a_kernel_module_loads_where_numba_does(fresh_numba_check):
+    module = cpu_threads.kernel_module("views.depth_image_kernel")
+    assert module is not None and hasattr(module, "grey_depth_levels")
+
+
+def test_without_numba_every_kernel_is_none_after_one_warning(fresh_numba_check, monkeypatch):
+    monkeypatch.setitem(sys.modules, "numba", None)  # `import numba` now fails
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert cpu_threads.kernel_module("views.depth_image_kernel") is None
+        assert cpu_threads.kernel_module("uv.layout_kernel") is None
+    assert len(caught) == 1 and "pip install numba" in str(caught[0].message)

@@ -1,4 +1,5 @@
-"""How the pack uses the CPU's threads: torch's own thread count, and worker threads of our own.
+"""How the pack uses the CPU's threads: torch's own thread count, worker threads of our own, and
+compiled loops (numba kernel modules) where torch ops would be many passes over the data.
 
 Torch's idle OpenMP workers spin for a while after each parallel op and compete with other
 threads for the cores: with the ray caster's threads, or with worker threads that each run torch,
@@ -7,15 +8,26 @@ mid-sized ops (a frame's normals, a texture's conversion to 8 bits) then run sev
 than on one thread (the vertex normals of a 6k-face frame: 0.7 ms on one thread, 8-30 ms on two).
 So work that parallelises by itself runs inside one_torch_thread(), and per-item work that
 releases the GIL (torch, numpy, zlib and Pillow's encoders do) runs on map_on_workers' threads.
+
+Kernel modules are loaded where they run (kernel_module). numba failing to import (missing, or built
+for another numpy) is the only failure that falls back: each stage with compiled loops runs its torch
+(or open3d) form instead, after one warning per process; an error in a kernel module is a bug and is
+raised. Kernels are cached on disk where numba finds a writable place (beside their source in
+__pycache__, else NUMBA_CACHE_DIR or the user's cache folder); where it finds none, they are compiled
+once per process instead.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import importlib
 import os
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
+from types import ModuleType
 from typing import TypeVar
 
 import torch
@@ -24,6 +36,11 @@ from . import host_hooks
 
 T = TypeVar("T")
 QUEUED_PER_WORKER = 2  # items submitted ahead of the first unfinished one, per worker
+NUMBA_MISSING_WARNING = (
+    "Tex4D: numba is not available ({error}); the bake, G-buffers, depth images and UV layouts run on "
+    "their slower torch and open3d paths on the CPU. Install it into the Python that runs the pack for "
+    "the fast ones: pip install numba"
+)
 
 
 @contextlib.contextmanager
@@ -76,3 +93,36 @@ def map_on_workers(
         while pending:
             finish_first()
     return results
+
+
+def kernel_module(name: str) -> ModuleType | None:
+    """The kernel module tex4d_core.`name` (e.g. "views.depth_image_kernel"), or None where numba
+    cannot be loaded."""
+    if not _numba_loads():
+        return None
+    return importlib.import_module(f"{__package__}.{name}")
+
+
+@functools.cache
+def _numba_loads() -> bool:
+    try:
+        with warnings.catch_warnings():
+            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
+            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            import numba  # noqa: F401
+    except Exception as error:  # missing or broken (e.g. built for another numpy)
+        warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=4)
+        return False
+    return True
+
+
+def compiled(signature: str, function, parallel: bool = False):
+    """function compiled now by numba for `signature` (for kernel modules, which numba has loaded),
+    cached on disk when numba has somewhere writable to cache it, else compiled in every process."""
+    import numba
+
+    options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
+    try:
+        return numba.njit(signature, cache=True, **options)(function)
+    except RuntimeError:  # numba's "cannot cache function ...: no locator available"
+        return numba.njit(signature, **options)(function)

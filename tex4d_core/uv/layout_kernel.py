@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ..compiled_loops import compiled
+from ..cpu_threads import compiled
 
 _ZERO, _ONE = np.float32(0.0), np.float32(1.0)
 _AREA_EPSILON = np.float32(1e-9)

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..cpu_threads import kernel_module
 from ..errors import Tex4DInputError
-from ..kernel_modules import kernel_module
 from ..mesh import MeshSequence, vertex_normals
 
 # A UV this close to a texel (in texels) counts as touching it: the per-pixel UVs the

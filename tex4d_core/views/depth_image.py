@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from ..cpu_threads import one_torch_thread
-from ..kernel_modules import kernel_module
+from ..cpu_threads import kernel_module, one_torch_thread
 
 
 def depth_images(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..compiled_loops import compiled
+from ..cpu_threads import compiled
 
 _SMALLEST_DEPTH = np.float32(1e-12)  # the torch form's clamp before 1 / depth
 _ONE = np.float32(1.0)
