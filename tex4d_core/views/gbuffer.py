@@ -8,6 +8,8 @@ One scene is built per keyframe and all views' rays are cast through it at once.
 
 from __future__ import annotations
 
+import functools
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -30,6 +32,10 @@ UV_BYTES_PER_PIXEL = 8
 # estimate's 1.1 GB for 7 x 24 views at 768); full buffers add the surface attributes' temporaries.
 CAST_BYTES_PER_PIXEL = 48 + 8 + 24 + 32 + 48
 SURFACE_BYTES_PER_PIXEL = 96
+NUMBA_MISSING_WARNING = (
+    "Tex4D: numba is not available ({error}); G-buffers are ray-cast with open3d, several times slower. "
+    "Install it into the Python that runs the pack for the fast path: pip install numba"
+)
 
 
 def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, full: bool, with_uv: bool) -> int:
@@ -55,41 +61,51 @@ def raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor | np.ndarray):
 
 @dataclass(frozen=True)
 class _RayBoxes:
-    """Per view, the image rectangle of rays worth casting: (first row, first column, rows, columns).
-    The cast holds the boxes' pixels view after view, each box row-major."""
+    """Per view, the image rectangle of pixels worth looking at: (first row, first column, rows, columns).
+    A cast holds the boxes' pixels view after view, each box row-major."""
 
     boxes: tuple[tuple[int, int, int, int], ...]
 
     def spans(self) -> Iterator[tuple[int, slice, slice, slice]]:
-        """Per view: (view, its rows, its columns, its rays' span in the cast)."""
+        """Per view: (view, its rows, its columns, its pixels' span in the cast)."""
         start = 0
         for view, (row, col, rows, cols) in enumerate(self.boxes):
             yield view, slice(row, row + rows), slice(col, col + cols), slice(start, start + rows * cols)
             start += rows * cols
 
+    @property
+    def num_pixels(self) -> int:
+        return sum(rows * cols for _, _, rows, cols in self.boxes)
+
     def gather(self, values: torch.Tensor) -> torch.Tensor:
         """(V, H, W, C) per-pixel values -> (R, C) in cast order."""
-        gathered = torch.empty(
-            sum(rows * cols for _, _, rows, cols in self.boxes), values.shape[-1], dtype=values.dtype
-        )
+        gathered = torch.empty(self.num_pixels, values.shape[-1], dtype=values.dtype)
         for view, rows, cols, cast in self.spans():
             gathered[cast].view(rows.stop - rows.start, cols.stop - cols.start, -1).copy_(values[view, rows, cols])
         return gathered
 
 
-def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> _RayBoxes:
-    """Each view's bounding box of the projected points, one pixel wider. Rays outside it cannot hit
-    the mesh: a triangle in front of the camera projects to the triangle of its projected corners.
+# A perspective view whose nearest corner is nearer than this fraction of its farthest is cast with
+# open3d: corners at or near the camera plane project far off (or wrongly) and cannot be rasterised.
+NEAR_PLANE_FRACTION = 1e-3
+
+
+def _ray_boxes(rig: CameraRig, points: torch.Tensor, size: int) -> tuple[_RayBoxes, list[bool]]:
+    """Each view's bounding box of the projected points, one pixel wider (rays outside it cannot hit
+    the mesh: a triangle in front of the camera projects to the triangle of its projected corners),
+    and per view whether its corners are all clear of the camera plane (so it can be rasterised).
     A view that has points at or behind its camera plane keeps every pixel."""
     xy, depth = rig.project(points, size)  # (V, P, 2), (V, P)
     first = torch.floor(xy.amin(1) - 1.5).long().clamp(0, size - 1)
     last = torch.ceil(xy.amax(1) + 0.5).long().clamp(0, size - 1)
+    clear = torch.ones(rig.num_views, dtype=torch.bool)
     if rig.projection == "perspective":
-        behind = depth.amin(1) <= 1e-6
+        nearest, farthest = depth.amin(1), depth.amax(1)
+        behind = nearest <= 1e-6
         first[behind], last[behind] = 0, size - 1
-    return _RayBoxes(
-        tuple((y0, x0, y1 - y0 + 1, x1 - x0 + 1) for (x0, y0), (x1, y1) in zip(first.tolist(), last.tolist()))
-    )
+        clear = (nearest > NEAR_PLANE_FRACTION * farthest) & ~behind
+    boxes = tuple((y0, x0, y1 - y0 + 1, x1 - x0 + 1) for (x0, y0), (x1, y1) in zip(first.tolist(), last.tolist()))
+    return _RayBoxes(boxes), clear.tolist()
 
 
 def _interpolate(per_vertex: torch.Tensor, corners: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -98,8 +114,22 @@ def _interpolate(per_vertex: torch.Tensor, corners: torch.Tensor, weights: torch
     return torch.bmm(weights[:, None, :], at_corners)[:, 0]
 
 
+@dataclass(frozen=True)
+class _Cast:
+    """What one frame's pixels (box by box, in cast order) see first."""
+
+    boxes: _RayBoxes
+    depth: torch.Tensor  # (R,) float32 camera depth of the hit, 0 where none
+    face_ids: torch.Tensor  # (R,) int32 face hit, -1 where none
+    uv: torch.Tensor | None  # (R, 2) float32 barycentrics (u, v) of corners 1 and 2 (corner 0: 1 - u - v)
+
+    @property
+    def hits(self) -> torch.Tensor:
+        return self.face_ids >= 0
+
+
 def _surface_at_hits(
-    hit: dict,
+    cast: _Cast,
     hit_rays: torch.Tensor,
     vertices: torch.Tensor,
     faces: torch.Tensor,
@@ -108,57 +138,132 @@ def _surface_at_hits(
 ):
     """Face ids, barycentrics, camera-facing interpolated normals, cosines and (when `uvs`) UVs at the hits.
     Gathers use index_select and bmm: on the CPU several times faster than fancy indexing and sums."""
-    hit_faces = torch.from_numpy(hit["primitive_ids"].numpy().astype(np.int64)).index_select(0, hit_rays)
-    hit_uv = torch.from_numpy(hit["primitive_uvs"].numpy()).index_select(0, hit_rays)
+    assert cast.uv is not None  # cast with its barycentrics
+    hit_faces = cast.face_ids.index_select(0, hit_rays).long()
+    hit_uv = cast.uv.index_select(0, hit_rays)
     weights = torch.stack([1 - hit_uv[:, 0] - hit_uv[:, 1], hit_uv[:, 0], hit_uv[:, 1]], dim=-1)
     corners = faces.index_select(0, hit_faces)  # (P, 3)
-    smooth = _interpolate(vertex_normals(vertices, faces), corners, weights)
-    length = smooth.norm(dim=-1, keepdim=True)
+    normal = _interpolate(vertex_normals(vertices, faces), corners, weights)
+    length = normal.norm(dim=-1, keepdim=True)
+    normal = normal / length.clamp_min(1e-30)
     # Where the interpolated normal vanishes (opposite normals meeting), use the face's own.
-    geometric = torch.from_numpy(hit["primitive_normals"].numpy()).index_select(0, hit_rays)
-    normal = torch.where(length > 1e-6, smooth / length.clamp_min(1e-30), geometric)
+    vanished = (length[:, 0] <= 1e-6).nonzero()[:, 0]
+    if vanished.numel():
+        corner_points = vertices.index_select(0, corners.index_select(0, vanished).reshape(-1)).view(-1, 3, 3)
+        geometric = torch.linalg.cross(
+            corner_points[:, 1] - corner_points[:, 0], corner_points[:, 2] - corner_points[:, 0]
+        )
+        normal[vanished] = geometric / geometric.norm(dim=-1, keepdim=True).clamp_min(1e-30)
     facing = (normal * towards_camera).sum(-1)
     normal = torch.where(facing[:, None] < 0, -normal, normal)
     uv = _interpolate(uvs, corners, weights) if uvs is not None else None
     return hit_faces, weights, normal, facing.abs().clamp(0, 1), uv
 
 
-@dataclass(frozen=True)
-class _Cast:
-    """One frame's rays through its scene: the rays cast (box by box), their hits and open3d's answer."""
+class _FirstHits:
+    """What every camera of a rig sees first at every pixel centre, at one image size, frame after
+    frame, only inside the box around the frame's projection: rasterised (views.raster_kernel), or
+    ray-cast with open3d in a view with corners near its camera plane (and everywhere without numba).
 
-    boxes: _RayBoxes
-    rays: torch.Tensor  # (R, 6) origins and directions, in cast order
-    t_hit: torch.Tensor  # (R,) ray parameter of the hit, inf where the ray misses
-    hits: torch.Tensor  # (R,) bool
-    answer: dict  # open3d's cast_rays result (primitive ids, barycentrics, face normals)
+    parallel: the kernel's views in parallel (for one caller); else serially, for callers that
+    cast frames on several threads at once."""
 
-
-class _RayCaster:
-    """The rays of every camera of a rig at one image size, cast frame after frame through each
-    frame's own scene, only inside the box around the frame's projection."""
-
-    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
+    def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int, parallel: bool = True):
         self.rig, self.size = rig, int(image_size)
         self.faces = mesh.faces.detach().cpu().long()
-        self.faces_uint32 = np.ascontiguousarray(self.faces.numpy(), dtype=np.uint32)
+        self.faces_int32 = np.ascontiguousarray(self.faces.numpy(), dtype=np.int32)
         self.used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
         self.used_vertices[self.faces.reshape(-1)] = True
-        origins, directions = rig.rays(self.size)  # (V, H, W, 3)
-        self.rays = torch.cat([origins, directions], dim=-1)
-        forward = rig.rotations()[:, 2][:, None, None]
-        # camera z of origin + t * direction = depth_offset + t * depth_rate
-        self.depth_offset = ((origins - rig.positions()[:, None, None]) * forward).sum(-1)
-        self.depth_rate = (directions * forward).sum(-1)
+        kernels = _raster_kernels()
+        self.kernel = (
+            None if kernels is None else kernels.rasterise_in_parallel if parallel else kernels.rasterise_serially
+        )
+        self.rotations = np.ascontiguousarray(rig.rotations().numpy(), dtype=np.float64)
+        self.centres = np.ascontiguousarray(rig.positions().numpy(), dtype=np.float64)
+        perspective = rig.projection == "perspective"
+        scale = rig.focal_length(self.size) if perspective else rig.ortho_half_extent
+        self.parameters = None if kernels is None else kernels.raster_parameters(perspective, scale, self.size)
+        self._rays: tuple[torch.Tensor, torch.Tensor] | None = None
 
-    def cast(self, vertices: torch.Tensor) -> _Cast:
+    def rays(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every pixel's ray origin and unit direction, each (V, H, W, 3) (CameraRig.rays), made on first use."""
+        if self._rays is None:
+            with one_torch_thread():  # a few large ops
+                self._rays = self.rig.rays(self.size)
+        return self._rays
+
+    def cast(self, vertices: torch.Tensor, with_uv: bool) -> _Cast:
+        """One frame's (N, 3) float32 vertices: its first hits, with barycentrics when with_uv."""
+        boxes, clear = _ray_boxes(self.rig, vertices[self.used_vertices], self.size)
+        count = boxes.num_pixels
+        depth = torch.empty(count, dtype=torch.float32)
+        face_ids = torch.empty(count, dtype=torch.int32)
+        uv = torch.empty(count if with_uv else 0, 2, dtype=torch.float32)
+        rasterise = np.array(clear, dtype=np.bool_) & (self.kernel is not None)
+        if rasterise.any():
+            assert self.kernel is not None and self.parameters is not None
+            table = np.array(boxes.boxes, dtype=np.int64).reshape(-1, 4)
+            starts = np.concatenate([[0], np.cumsum(table[:, 2] * table[:, 3])[:-1]]).astype(np.int64)
+            self.kernel(
+                np.ascontiguousarray(vertices.numpy(), dtype=np.float32),
+                self.faces_int32,
+                self.rotations,
+                self.centres,
+                self.parameters,
+                table,
+                starts,
+                rasterise,
+                depth.numpy(),
+                face_ids.numpy(),
+                uv.numpy(),
+            )
+        for view, rows, cols, span in boxes.spans():
+            if not rasterise[view]:
+                self._cast_rays(vertices, view, rows, cols, depth[span], face_ids[span], uv[span] if with_uv else None)
+        return _Cast(boxes, depth, face_ids, uv if with_uv else None)
+
+    def _cast_rays(self, vertices, view, rows, cols, depth, face_ids, uv) -> None:
+        """The box (rows, cols) of one view by open3d's ray casting, into its span's depth, face ids and uv,
+        in chunks of rays so its temporaries stay within the rasteriser's."""
         import open3d as o3d
 
-        boxes = _ray_boxes(self.rig, vertices[self.used_vertices], self.size)
-        rays = boxes.gather(self.rays)
-        answer = raycasting_scene(vertices, self.faces_uint32).cast_rays(o3d.core.Tensor.from_numpy(rays.numpy()))
-        t_hit = torch.from_numpy(answer["t_hit"].numpy())
-        return _Cast(boxes, rays, t_hit, torch.isfinite(t_hit), answer)
+        scene = raycasting_scene(vertices, self.faces_int32.view(np.uint32))
+        origins, directions = self.rays()
+        rays = torch.cat([origins[view, rows, cols], directions[view, rows, cols]], dim=-1).reshape(-1, 6)
+        forward = self.rig.rotations()[view, 2]
+        for chunk in range(0, rays.shape[0], RAYS_PER_CHUNK):
+            part = slice(chunk, chunk + RAYS_PER_CHUNK)
+            chunk_rays = rays[part].contiguous()
+            answer = scene.cast_rays(o3d.core.Tensor.from_numpy(chunk_rays.numpy()))
+            t_hit = torch.from_numpy(answer["t_hit"].numpy())
+            hit = torch.isfinite(t_hit)
+            # camera z of origin + t * direction (the origin's own z is 0 in either projection)
+            hit_depth = ((chunk_rays[:, :3] - self.rig.positions()[view]) * forward).sum(-1)
+            hit_depth += t_hit * (chunk_rays[:, 3:] * forward).sum(-1)
+            depth[part] = torch.where(hit, hit_depth, 0.0)
+            ids = torch.from_numpy(answer["primitive_ids"].numpy().astype(np.int64))
+            face_ids[part] = torch.where(hit, ids, -1).to(torch.int32)
+            if uv is not None:
+                uv[part] = torch.from_numpy(answer["primitive_uvs"].numpy())
+
+
+# Rays per open3d call of the fallback: with its answer and temporaries about 40 MB.
+RAYS_PER_CHUNK = 1 << 18
+
+
+@functools.cache
+def _raster_kernels():
+    """The views.raster_kernel module, or None (with a warning, once per process) where numba fails
+    to load: then every view is ray-cast."""
+    try:
+        with warnings.catch_warnings():
+            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
+            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            from . import raster_kernel
+    except Exception as error:  # missing or broken (e.g. built for another numpy): ray casting still works
+        warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
+        return None
+    return raster_kernel
 
 
 @dataclass(frozen=True)
@@ -173,27 +278,28 @@ class SurfaceHits:
 class SurfaceCaster:
     """What every camera of a rig sees of a mesh sequence, frame by frame, at the hit pixels only: the
     sparse form of a full G-buffer's normals and UVs, for work that needs no full buffer (the
-    preview). The rays are built once; frames may be cast from several threads at once (open3d
-    releases the GIL while it casts)."""
+    preview). Frames may be cast from several threads at once (each frame's views are rasterised
+    serially, without the GIL)."""
 
     def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int):
         self.mesh = mesh
-        with one_torch_thread():  # the rays of every pixel: a few large ops
-            self._caster = _RayCaster(mesh, rig, image_size)
-        size = self._caster.size
+        self._first_hits = _FirstHits(mesh, rig, image_size, parallel=False)
+        size = self._first_hits.size
         self._pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
+        self._directions = self._first_hits.rays()[1].view(-1, 3)
         self._uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
 
     def hits(self, frame: int) -> SurfaceHits:
         vertices = self.mesh.vertices[int(frame)].detach().cpu().float()
-        cast = self._caster.cast(vertices)
+        cast = self._first_hits.cast(vertices, with_uv=True)
         hit_rays = cast.hits.nonzero()[:, 0]
-        towards_camera = -cast.rays[:, 3:].index_select(0, hit_rays)
-        _, _, normals, _, uv = _surface_at_hits(
-            cast.answer, hit_rays, vertices, self._caster.faces, towards_camera, self._uvs
-        )
         # The cast holds the views in order and each box row-major: its hits come in pixel order.
-        return SurfaceHits(cast.boxes.gather(self._pixel_ids)[:, 0].index_select(0, hit_rays), normals, uv)
+        pixels = cast.boxes.gather(self._pixel_ids)[:, 0].index_select(0, hit_rays)
+        towards_camera = -self._directions.index_select(0, pixels)
+        _, _, normals, _, uv = _surface_at_hits(
+            cast, hit_rays, vertices, self._first_hits.faces, towards_camera, self._uvs
+        )
+        return SurfaceHits(pixels, normals, uv)
 
 
 def render_gbuffers(
@@ -214,8 +320,7 @@ def render_gbuffers(
     if not frames:
         raise ValueError("render_gbuffers needs at least one keyframe")
     num_views, num_keyframes, size = rig.num_views, len(frames), int(image_size)
-    with one_torch_thread():  # the rays of every pixel: a few large ops
-        caster = _RayCaster(mesh, rig, size)
+    first_hits = _FirstHits(mesh, rig, size)
 
     shape = (num_views, num_keyframes, size, size)
     depth = torch.zeros(shape, dtype=torch.float32)
@@ -229,37 +334,28 @@ def render_gbuffers(
             cosine=torch.zeros(shape, dtype=torch.float32),
             uv=torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None,
         )
+        directions = first_hits.rays()[1].view(-1, 3)
 
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
-    # one torch thread: the per-keyframe torch work is small gathers beside the ray caster's own threads
+    # one torch thread: the per-keyframe torch work is small gathers beside the kernel's own threads
     with host_hooks.progress(num_keyframes, "G-buffers") as progress, one_torch_thread():
         for k, frame in enumerate(frames):
             host_hooks.check_interrupted()
             frame_vertices = mesh.vertices[frame].detach().cpu().float()
-            cast = caster.cast(frame_vertices)
+            cast = first_hits.cast(frame_vertices, with_uv=full)
+            hits = cast.hits
             # Box by box, dense writes: far cheaper than scattering every hit to its pixel.
             for view, rows, cols, span in cast.boxes.spans():
-                box_hits = cast.hits[span].view(rows.stop - rows.start, -1)
-                mask[view, k, rows, cols] = box_hits
-                depth[view, k, rows, cols] = torch.where(
-                    box_hits,
-                    caster.depth_offset[view, rows, cols]
-                    + cast.t_hit[span].view_as(box_hits) * caster.depth_rate[view, rows, cols],
-                    0.0,
-                )
+                mask[view, k, rows, cols] = hits[span].view(rows.stop - rows.start, -1)
+                depth[view, k, rows, cols] = cast.depth[span].view(rows.stop - rows.start, -1)
             if full:
-                hit_rays = cast.hits.nonzero()[:, 0]
-                surface = _surface_at_hits(
-                    cast.answer,
-                    hit_rays,
-                    frame_vertices,
-                    caster.faces,
-                    -cast.rays[:, 3:].index_select(0, hit_rays),
-                    uvs,
-                )
+                hit_rays = hits.nonzero()[:, 0]
                 # The cast holds the views in order and each box row-major, so the hits come in
                 # the order of the keyframe's mask pixels.
                 hit_pixels = mask[:, k].nonzero(as_tuple=True)
+                pixels = (hit_pixels[0] * size + hit_pixels[1]) * size + hit_pixels[2]
+                towards_camera = -directions.index_select(0, pixels)
+                surface = _surface_at_hits(cast, hit_rays, frame_vertices, first_hits.faces, towards_camera, uvs)
                 for output, values in zip(surface_outputs.values(), surface):
                     if output is not None and values is not None:  # uv: both None without mesh UVs
                         output[:, k].index_put_(hit_pixels, values)
