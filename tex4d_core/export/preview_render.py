@@ -1,7 +1,7 @@
 """The pack's own preview renderer: the textured animation seen by a few cameras.
 
-Per frame, on worker threads: what each pixel's ray hits (views.SurfaceCaster: open3d ray casting
-on the CPU, one ray per pixel centre, hit pixels only), the frame's texture looked up bilinearly at each hit's UV
+Per frame, on worker threads: what each pixel centre sees (views.SurfaceCaster: the compiled
+rasteriser on the CPU, hit pixels only), the frame's texture looked up bilinearly at each hit's UV
 (texture row 0 is v = 1), Lambert shading from the interpolated normals plus ambient, and a flat
 background. The lookup and shading run on the host's torch device. The result is ComfyUI IMAGE
 frames (F, H, V * W, 3) on the CPU: the views side by side in rig order, one image per frame of
@@ -91,7 +91,7 @@ def shade_frame(
 
 
 def preview_peak_bytes(num_frames: int, num_views: int, image_size: int) -> int:
-    """Peak bytes of render_preview: the frames, one frame's ray cast and the shading's temporaries."""
+    """Peak bytes of render_preview: the frames, one frame's visibility and the shading's temporaries."""
     frame_bytes = image_size * num_views * image_size * 3 * 4
     cast = estimate_gbuffer_bytes(num_views, 1, image_size, full=True, with_uv=True)
     return (num_frames + SHADING_COPIES) * frame_bytes + cast
@@ -133,8 +133,9 @@ def render_preview(
         if target is not out:
             out.copy_(target)
 
-    # frames on worker threads: open3d releases the GIL while it casts, so one frame's cast overlaps
-    # another's torch work (72 casts of 2 views at 512 px: 1.29 s one after another, 0.74 s on two threads)
+    # frames on worker threads: the rasteriser releases the GIL, so one frame's visibility overlaps
+    # another's torch work (the hits of 72 frames of 2 views at 512 px: 2.5 s one after another,
+    # 0.9-1.6 s on two threads, on 2 cores at a load average of 5-6)
     with host_hooks.progress(mesh.num_frames, "Rendering preview") as progress:
         map_on_workers(paint, mesh.num_frames, lambda done: progress.update(done, frames[done - 1]))
     return frames

@@ -1,13 +1,19 @@
 """G-buffers of a mesh sequence: per view and keyframe, what every pixel's ray hits first.
 
-The engine is open3d's RaycastingScene (Embree on the CPU, deterministic). Rays come from
-CameraRig.rays(), so perspective and orthographic rigs follow the same OpenCV conventions
-as CameraRig.project(): pixel (row i, column j) is the ray through (x, y) = (j + 0.5, i + 0.5).
-One scene is built per keyframe and all views' rays are cast through it at once.
+Pixel (row i, column j) sees what the ray from the camera through its centre (x, y) = (j + 0.5,
+i + 0.5) meets first, in the OpenCV conventions of CameraRig.project() and CameraRig.rays()
+(perspective or orthographic). Every such ray starts at the camera, so a z-buffer gives the same
+first hits: the engine is a compiled rasteriser (views.raster_kernel, numba; all views of a frame
+at once, each only inside the box around the frame's projection). A view with corners at or near
+its camera plane cannot be rasterised and is ray-cast with open3d's RaycastingScene instead (Embree
+on the CPU), as is every view where numba cannot be loaded; both give depth, face and barycentrics
+per pixel to one post-processing (normals, cosine, UV). The rasteriser's barycentrics are the
+closer ones to a float64 pixel-centre ray (tests/views/test_rasterised_hits.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from collections.abc import Iterator, Sequence
@@ -26,12 +32,16 @@ from .rendered_views import GBuffer
 LEAN_BYTES_PER_PIXEL = 4 + 1  # depth float32, mask bool
 FULL_BYTES_PER_PIXEL = LEAN_BYTES_PER_PIXEL + 12 + 4 + 8 + 12  # normals, cosine, face_ids, barycentrics
 UV_BYTES_PER_PIXEL = 8
-# Transient bytes per pixel of one keyframe (all views) while it is cast: the ray grids (origins,
-# directions, both together: 48), depth terms (8), the gathered rays (24), open3d's answer (t_hit, ids,
-# uvs, normals: 32), hit flags, box temporaries and allocator slack (48; 1 GB measured against this
-# estimate's 1.1 GB for 7 x 24 views at 768); full buffers add the surface attributes' temporaries.
-CAST_BYTES_PER_PIXEL = 48 + 8 + 24 + 32 + 48
-SURFACE_BYTES_PER_PIXEL = 96
+# Transient bytes per pixel of one keyframe (all views) while it is rasterised: its depth, faces and
+# hit flags, with slack (20 MB measured above the buffers for 7 x 24 views at 768 px of the demo mesh,
+# whose boxes hold 18% of the pixels; this counts every pixel). Full buffers add the ray directions
+# (24 while they are made), the barycentrics and the surface attributes' temporaries at the hits (a
+# frame of the demo at 512 px: 54 measured in all). A view that is ray-cast instead adds one view's
+# rays (48 per pixel of that view) and a chunk of open3d's answers (RAYS_PER_CHUNK).
+CAST_BYTES_PER_PIXEL = 4 + 4 + 1 + 7
+SURFACE_BYTES_PER_PIXEL = 24 + 8 + 64
+# numba, LLVM and the rasteriser's compiled kernels, loaded by the first G-buffer of a process (measured 111 MB).
+RASTER_KERNEL_BYTES = 112 << 20
 NUMBA_MISSING_WARNING = (
     "Tex4D: numba is not available ({error}); G-buffers are ray-cast with open3d, several times slower. "
     "Install it into the Python that runs the pack for the fast path: pip install numba"
@@ -39,10 +49,10 @@ NUMBA_MISSING_WARNING = (
 
 
 def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, full: bool, with_uv: bool) -> int:
-    """Peak bytes render_gbuffers needs: the finished buffers plus one keyframe's cast."""
+    """Peak bytes render_gbuffers needs: the finished buffers, one keyframe's cast and the rasteriser's kernels."""
     per_pixel = FULL_BYTES_PER_PIXEL + (UV_BYTES_PER_PIXEL if with_uv else 0) if full else LEAN_BYTES_PER_PIXEL
     transient = CAST_BYTES_PER_PIXEL + (SURFACE_BYTES_PER_PIXEL if full else 0)
-    return num_views * image_size * image_size * (num_keyframes * per_pixel + transient)
+    return num_views * image_size * image_size * (num_keyframes * per_pixel + transient) + RASTER_KERNEL_BYTES
 
 
 def raycasting_scene(vertices: torch.Tensor, faces: torch.Tensor | np.ndarray):
@@ -183,14 +193,14 @@ class _FirstHits:
         perspective = rig.projection == "perspective"
         scale = rig.focal_length(self.size) if perspective else rig.ortho_half_extent
         self.parameters = None if kernels is None else kernels.raster_parameters(perspective, scale, self.size)
-        self._rays: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._directions: torch.Tensor | None = None
 
-    def rays(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Every pixel's ray origin and unit direction, each (V, H, W, 3) (CameraRig.rays), made on first use."""
-        if self._rays is None:
+    def directions(self) -> torch.Tensor:
+        """(V, H, W, 3) every pixel's unit ray direction (CameraRig.rays), made on first use."""
+        if self._directions is None:
             with one_torch_thread():  # a few large ops
-                self._rays = self.rig.rays(self.size)
-        return self._rays
+                self._directions = self.rig.rays(self.size)[1]
+        return self._directions
 
     def cast(self, vertices: torch.Tensor, with_uv: bool) -> _Cast:
         """One frame's (N, 3) float32 vertices: its first hits, with barycentrics when with_uv."""
@@ -217,30 +227,35 @@ class _FirstHits:
                 face_ids.numpy(),
                 uv.numpy(),
             )
+        scene = None
         for view, rows, cols, span in boxes.spans():
             if not rasterise[view]:
-                self._cast_rays(vertices, view, rows, cols, depth[span], face_ids[span], uv[span] if with_uv else None)
+                scene = raycasting_scene(vertices, self.faces_int32.view(np.uint32)) if scene is None else scene
+                self._cast_rays(scene, view, rows, cols, depth[span], face_ids[span], uv[span] if with_uv else None)
         return _Cast(boxes, depth, face_ids, uv if with_uv else None)
 
-    def _cast_rays(self, vertices, view, rows, cols, depth, face_ids, uv) -> None:
-        """The box (rows, cols) of one view by open3d's ray casting, into its span's depth, face ids and uv,
-        in chunks of rays so its temporaries stay within the rasteriser's."""
+    def _cast_rays(self, scene, view, rows, cols, depth, face_ids, uv) -> None:
+        """The box (rows, cols) of one view cast through the frame's open3d scene, into its span's depth,
+        face ids and uv: that view's rays only, in chunks, so its temporaries stay small."""
         import open3d as o3d
 
-        scene = raycasting_scene(vertices, self.faces_int32.view(np.uint32))
-        origins, directions = self.rays()
-        rays = torch.cat([origins[view, rows, cols], directions[view, rows, cols]], dim=-1).reshape(-1, 6)
-        forward = self.rig.rotations()[view, 2]
+        one_view = dataclasses.replace(
+            self.rig,
+            azimuths_deg=self.rig.azimuths_deg[view : view + 1],
+            elevations_deg=self.rig.elevations_deg[view : view + 1],
+            distances=self.rig.distances[view : view + 1],
+        )
+        origins, directions = one_view.rays(self.size)
+        rays = torch.cat([origins[0, rows, cols], directions[0, rows, cols]], dim=-1).reshape(-1, 6)
+        forward = one_view.rotations()[0, 2]
         for chunk in range(0, rays.shape[0], RAYS_PER_CHUNK):
             part = slice(chunk, chunk + RAYS_PER_CHUNK)
             chunk_rays = rays[part].contiguous()
             answer = scene.cast_rays(o3d.core.Tensor.from_numpy(chunk_rays.numpy()))
             t_hit = torch.from_numpy(answer["t_hit"].numpy())
             hit = torch.isfinite(t_hit)
-            # camera z of origin + t * direction (the origin's own z is 0 in either projection)
-            hit_depth = ((chunk_rays[:, :3] - self.rig.positions()[view]) * forward).sum(-1)
-            hit_depth += t_hit * (chunk_rays[:, 3:] * forward).sum(-1)
-            depth[part] = torch.where(hit, hit_depth, 0.0)
+            # camera z of origin + t * direction: the origins lie on the camera plane in either projection
+            depth[part] = torch.where(hit, t_hit * (chunk_rays[:, 3:] * forward).sum(-1), 0.0)
             ids = torch.from_numpy(answer["primitive_ids"].numpy().astype(np.int64))
             face_ids[part] = torch.where(hit, ids, -1).to(torch.int32)
             if uv is not None:
@@ -286,7 +301,7 @@ class SurfaceCaster:
         self._first_hits = _FirstHits(mesh, rig, image_size, parallel=False)
         size = self._first_hits.size
         self._pixel_ids = torch.arange(rig.num_views * size * size).view(rig.num_views, size, size, 1)
-        self._directions = self._first_hits.rays()[1].view(-1, 3)
+        self._directions = self._first_hits.directions().view(-1, 3)
         self._uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
 
     def hits(self, frame: int) -> SurfaceHits:
@@ -334,7 +349,7 @@ def render_gbuffers(
             cosine=torch.zeros(shape, dtype=torch.float32),
             uv=torch.zeros(shape + (2,), dtype=torch.float32) if mesh.uvs is not None else None,
         )
-        directions = first_hits.rays()[1].view(-1, 3)
+        directions = first_hits.directions().view(-1, 3)
 
     uvs = mesh.uvs.detach().cpu().float() if mesh.uvs is not None else None
     # one torch thread: the per-keyframe torch work is small gathers beside the kernel's own threads

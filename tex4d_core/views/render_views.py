@@ -11,7 +11,7 @@ from ..memory_guard import check_memory
 from ..mesh import MeshSequence
 from .camera_rig_spec import PAPER_RIG, RigSpec
 from .cameras import CameraRig
-from .gbuffer import estimate_gbuffer_bytes, render_gbuffers
+from .gbuffer import RASTER_KERNEL_BYTES, estimate_gbuffer_bytes, render_gbuffers
 from .keyframes import keyframe_indices
 from .rendered_views import Views
 
@@ -24,7 +24,8 @@ def views_memory_bytes(num_views: int, num_keyframes: int, resolution: int, late
     """Peak bytes of render_views plus the depth images and masks made from it."""
     latent = estimate_gbuffer_bytes(num_views, num_keyframes, resolution // latent_downscale, full=True, with_uv=True)
     rgb = estimate_gbuffer_bytes(num_views, num_keyframes, resolution, full=False, with_uv=False)
-    return latent + rgb + num_views * num_keyframes * resolution * resolution * PREVIEW_BYTES_PER_PIXEL
+    images = num_views * num_keyframes * resolution * resolution * PREVIEW_BYTES_PER_PIXEL
+    return latent + rgb - RASTER_KERNEL_BYTES + images  # the kernels are loaded once for both buffers
 
 
 def render_views(
