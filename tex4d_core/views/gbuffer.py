@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from .. import host_hooks
-from ..cpu_threads import one_torch_thread
+from ..cpu_threads import map_on_workers, one_torch_thread
 from ..mesh import MeshSequence, vertex_normals
 from .cameras import CameraRig
 from .rendered_views import GBuffer
@@ -175,8 +175,8 @@ class _FirstHits:
     frame, only inside the box around the frame's projection: rasterised (views.raster_kernel), or
     ray-cast with open3d in a view with corners near its camera plane (and everywhere without numba).
 
-    parallel: the kernel's views in parallel (for one caller); else serially, for callers that
-    cast frames on several threads at once."""
+    parallel: a frame's views on worker threads (for one caller); else one after another, for
+    callers that cast frames on several threads at once."""
 
     def __init__(self, mesh: MeshSequence, rig: CameraRig, image_size: int, parallel: bool = True):
         self.rig, self.size = rig, int(image_size)
@@ -184,10 +184,9 @@ class _FirstHits:
         self.faces_int32 = np.ascontiguousarray(self.faces.numpy(), dtype=np.int32)
         self.used_vertices = torch.zeros(mesh.num_vertices, dtype=torch.bool)
         self.used_vertices[self.faces.reshape(-1)] = True
+        self.parallel = parallel
         kernels = _raster_kernels()
-        self.kernel = (
-            None if kernels is None else kernels.rasterise_in_parallel if parallel else kernels.rasterise_serially
-        )
+        self.kernel = None if kernels is None else kernels.rasterise
         self.rotations = np.ascontiguousarray(rig.rotations().numpy(), dtype=np.float64)
         self.centres = np.ascontiguousarray(rig.positions().numpy(), dtype=np.float64)
         perspective = rig.projection == "perspective"
@@ -211,22 +210,19 @@ class _FirstHits:
         uv = torch.empty(count if with_uv else 0, 2, dtype=torch.float32)
         rasterise = np.array(clear, dtype=np.bool_) & (self.kernel is not None)
         if rasterise.any():
-            assert self.kernel is not None and self.parameters is not None
+            kernel = self.kernel
+            assert kernel is not None and self.parameters is not None
             table = np.array(boxes.boxes, dtype=np.int64).reshape(-1, 4)
             starts = np.concatenate([[0], np.cumsum(table[:, 2] * table[:, 3])[:-1]]).astype(np.int64)
-            self.kernel(
-                np.ascontiguousarray(vertices.numpy(), dtype=np.float32),
-                self.faces_int32,
-                self.rotations,
-                self.centres,
-                self.parameters,
-                table,
-                starts,
-                rasterise,
-                depth.numpy(),
-                face_ids.numpy(),
-                uv.numpy(),
-            )
+            frame = (np.ascontiguousarray(vertices.numpy(), dtype=np.float32), self.faces_int32)
+            rig = (self.rotations, self.centres, self.parameters, table, starts)
+            outputs = (depth.numpy(), face_ids.numpy(), uv.numpy())
+            views = rasterise.nonzero()[0]
+            if self.parallel and len(views) > 1:  # one view per call, on worker threads: disjoint spans
+                one_hot = np.eye(len(rasterise), dtype=np.bool_)
+                map_on_workers(lambda index: kernel(*frame, *rig, one_hot[views[index]], *outputs), len(views))
+            else:
+                kernel(*frame, *rig, rasterise, *outputs)
         scene = None
         for view, rows, cols, span in boxes.spans():
             if not rasterise[view]:

@@ -12,8 +12,10 @@ depth and its barycentrics, which is what a ray from the camera through that cen
 - A view with a corner at or near its camera plane (perspective) projects wrongly: the caller casts
   such views with open3d instead (views.gbuffer), which this kernel skips (`rasterise` False).
 
-Parallel over views (one z-buffer each: no races), or serial for callers that run it on several
-threads at once; both release the GIL. Imported only where views are rendered (numba is slow to
+One view after another, without the GIL: callers run views (or frames) on threads, each with its
+own z-buffer (its views' spans of the outputs). One compiled kernel, not a parallel variant beside a
+serial one: numba caches both under one key (the function), and its parallel loops are not safe
+to call from several threads under every threading layer. Imported only where views are rendered (numba is slow to
 load and may be missing). The kernels are cached on disk where numba finds a writable place (the
 package's __pycache__, else NUMBA_CACHE_DIR or the user's cache folder); where it finds none, they
 are compiled once per process instead.
@@ -30,10 +32,10 @@ import numpy as np
 _SCALE, _HALF, _PERSPECTIVE, _PARAMETERS = range(4)
 
 
-def _compiled(signature: str, function, parallel: bool):
+def _compiled(signature: str, function):
     """function compiled now by numba for `signature`, cached on disk when numba has somewhere
     writable to cache it, else compiled in every process."""
-    options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
+    options = {"nogil": True, "error_model": "numpy"}
     try:
         return numba.njit(signature, cache=True, **options)(function)
     except RuntimeError:  # numba's "cannot cache function ...: no locator available"
@@ -79,7 +81,7 @@ def _rasterise(vertices, faces, rotations, centres, parameters, boxes, starts, r
     perspective = parameters[_PERSPECTIVE] > 0
     scale, half = parameters[_SCALE], parameters[_HALF]
     with_uv = uv.shape[0] > 0
-    for view in numba.prange(rotations.shape[0]):
+    for view in range(rotations.shape[0]):
         if not rasterise[view]:
             continue
         row0, col0, rows, cols = boxes[view, 0], boxes[view, 1], boxes[view, 2], boxes[view, 3]
@@ -164,8 +166,7 @@ _SIGNATURE = (
     "(float32[:, ::1], int32[:, ::1], float64[:, :, ::1], float64[:, ::1], float64[::1], int64[:, ::1], int64[::1],"
     " boolean[::1], float32[::1], int32[::1], float32[:, ::1])"
 )
-rasterise_in_parallel = _compiled(_SIGNATURE, _rasterise, parallel=True)
-rasterise_serially = _compiled(_SIGNATURE, _rasterise, parallel=False)
+rasterise = _compiled(_SIGNATURE, _rasterise)
 
 
 def raster_parameters(perspective: bool, scale: float, image_size: int) -> np.ndarray:
