@@ -3,7 +3,8 @@
 RGB size 768 (depth and mask, as RenderDepthViews makes them; with --full-768 also full buffers
 at 768 for reference: about 5 GB of buffers, not something the pipeline makes).
 
-Meshes: the Fox (Walk, looped to 72 frames) from the shared assets, a ~20k-face animated blob
+Meshes: the built-in demo mesh (the example workflow's, 72 frames), the Fox (Walk, looped to 72
+frames) from the shared assets, a ~20k-face animated blob
 (displaced icosphere) and a ~100k-face animated torus, both generated here and loaded back from a
 .npz of vertex arrays (the motion-diffusion export format), so every mesh has a load time. The unwrap runs
 with an empty cache (a fresh temp folder). Each G-buffer configuration runs --repeats times
@@ -11,6 +12,7 @@ with an empty cache (a fresh temp folder). Each G-buffer configuration runs --re
 
     python benchmarks/geometry_benchmark.py
     python benchmarks/geometry_benchmark.py --meshes blob20k --full-768
+    python benchmarks/geometry_benchmark.py --meshes demo,fox --repeats 5
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from tex4d_core.views.gbuffer import render_gbuffers  # noqa: E402
 from tex4d_core.views.keyframes import keyframe_indices  # noqa: E402
 
 FOX = Path(__file__).resolve().parents[2] / "shared" / "assets" / "Fox.glb"
+DEMO = "demo: waving figure"
 FRAMES, INTERVAL = 72, 3
 
 
@@ -80,6 +83,12 @@ def load_fox() -> tuple[MeshSequence, float]:
     return mesh, time.perf_counter() - started
 
 
+def load_demo() -> tuple[MeshSequence, float]:
+    started = time.perf_counter()
+    mesh = load_mesh_sequence(DEMO, frame_count=FRAMES)
+    return mesh, time.perf_counter() - started
+
+
 def load_back_from_npz(mesh: MeshSequence) -> tuple[MeshSequence, float]:
     with tempfile.TemporaryDirectory(prefix="tex4d_geometry_bench_") as folder:
         path = Path(folder) / "mesh.npz"
@@ -103,16 +112,21 @@ def wall_range(function, repeats: int) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--meshes", default="fox,blob20k,torus100k", help="comma-separated: fox, blob20k, torus100k")
+    parser.add_argument(
+        "--meshes", default="demo,fox,blob20k,torus100k", help="comma-separated: demo, fox, blob20k, torus100k"
+    )
     parser.add_argument("--full-768", action="store_true", help="also time full (uv, normals, ...) buffers at 768")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each G-buffer configuration")
     args = parser.parse_args()
-    import open3d  # noqa: F401  (imported once here, so its import time is not in the first timing)
+    # imported once here, so their import (and a first run's compile) is not in the first timing
+    import open3d  # noqa: F401
+
+    import tex4d_core.views.raster_kernel  # noqa: F401
 
     rows = []
     for choice in args.meshes.split(","):
-        if choice == "fox":
-            mesh, load_seconds = load_fox()
+        if choice in ("demo", "fox"):
+            mesh, load_seconds = load_demo() if choice == "demo" else load_fox()
         else:
             mesh, load_seconds = load_back_from_npz({"blob20k": blob_20k, "torus100k": torus_100k}[choice]())
         with (
