@@ -3,8 +3,8 @@
 Pixel (row i, column j) sees what the ray from the camera through its centre (x, y) = (j + 0.5,
 i + 0.5) meets first, in the OpenCV conventions of CameraRig.project() and CameraRig.rays()
 (perspective or orthographic). Every such ray starts at the camera, so a z-buffer gives the same
-first hits: the engine is a compiled rasteriser (views.raster_kernel, numba; all views of a frame
-at once, each only inside the box around the frame's projection). A view with corners at or near
+first hits: the engine is a compiled rasteriser (views.raster_kernel, numba; a frame's views on
+worker threads, each only inside the box around the frame's projection). A view with corners at or near
 its camera plane cannot be rasterised and is ray-cast with open3d's RaycastingScene instead (Embree
 on the CPU), as is every view where numba cannot be loaded; both give depth, face and barycentrics
 per pixel to one post-processing (normals, cosine, UV). The rasteriser's barycentrics are the
@@ -43,7 +43,7 @@ SURFACE_BYTES_PER_PIXEL = 24 + 8 + 64
 # numba, LLVM and the rasteriser's compiled kernels, loaded by the first G-buffer of a process (measured 111 MB).
 RASTER_KERNEL_BYTES = 112 << 20
 NUMBA_MISSING_WARNING = (
-    "Tex4D: numba is not available ({error}); G-buffers are ray-cast with open3d, several times slower. "
+    "Tex4D: numba is not available ({error}); G-buffers are ray-cast with open3d, 2-3 times slower. "
     "Install it into the Python that runs the pack for the fast path: pip install numba"
 )
 
@@ -267,10 +267,7 @@ def _raster_kernels():
     """The views.raster_kernel module, or None (with a warning, once per process) where numba fails
     to load: then every view is ray-cast."""
     try:
-        with warnings.catch_warnings():
-            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
-            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from . import raster_kernel
+        from . import raster_kernel
     except Exception as error:  # missing or broken (e.g. built for another numpy): ray casting still works
         warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
         return None

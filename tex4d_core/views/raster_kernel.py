@@ -13,12 +13,13 @@ depth and its barycentrics, which is what a ray from the camera through that cen
   such views with open3d instead (views.gbuffer), which this kernel skips (`rasterise` False).
 
 One view after another, without the GIL: callers run views (or frames) on threads, each with its
-own z-buffer (its views' spans of the outputs). One compiled kernel, not a parallel variant beside a
-serial one: numba caches both under one key (the function), and its parallel loops are not safe
-to call from several threads under every threading layer. Imported only where views are rendered (numba is slow to
-load and may be missing). The kernels are cached on disk where numba finds a writable place (the
-package's __pycache__, else NUMBA_CACHE_DIR or the user's cache folder); where it finds none, they
-are compiled once per process instead.
+own z-buffer (its views' spans of the outputs). One compiled kernel, not a parallel variant beside
+a serial one: numba caches both under one key (the function), and its parallel loops are not safe
+to call from several threads under every threading layer. Imported only where views are rendered
+(numba is slow to load and may be missing). The kernel is compiled on first import (1.8 s CPU here) and cached on
+disk where numba finds a writable place (the package's __pycache__, else NUMBA_CACHE_DIR or the
+user's cache folder; loading it then takes 0.4 s CPU); where it finds none, it is compiled once per
+process instead.
 """
 
 from __future__ import annotations
