@@ -212,6 +212,5 @@ def test_a_view_with_corners_behind_its_camera_is_ray_cast_the_others_rasterised
 def test_without_numba_every_view_is_ray_cast_with_a_warning(monkeypatch):
     # its import fails, as where numba is missing
     monkeypatch.setitem(sys.modules, "tex4d_core.views.raster_kernel", None)
-    monkeypatch.delattr(sys.modules["tex4d_core.views"], "raster_kernel", raising=False)
     with pytest.warns(RuntimeWarning, match="numba is not available"):
         assert gbuffer._raster_kernels.__wrapped__() is None

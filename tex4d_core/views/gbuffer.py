@@ -186,12 +186,12 @@ class _FirstHits:
         self.used_vertices[self.faces.reshape(-1)] = True
         self.parallel = parallel
         kernels = _raster_kernels()
-        self.kernel = None if kernels is None else kernels.rasterise
+        self.kernel = None if kernels is None else kernels[0]
         self.rotations = np.ascontiguousarray(rig.rotations().numpy(), dtype=np.float64)
         self.centres = np.ascontiguousarray(rig.positions().numpy(), dtype=np.float64)
         perspective = rig.projection == "perspective"
         scale = rig.focal_length(self.size) if perspective else rig.ortho_half_extent
-        self.parameters = None if kernels is None else kernels.raster_parameters(perspective, scale, self.size)
+        self.parameters = None if kernels is None else kernels[1](perspective, scale, self.size)
         self._directions: torch.Tensor | None = None
 
     def directions(self) -> torch.Tensor:
@@ -264,14 +264,14 @@ RAYS_PER_CHUNK = 1 << 18
 
 @functools.cache
 def _raster_kernels():
-    """The views.raster_kernel module, or None (with a warning, once per process) where numba fails
-    to load: then every view is ray-cast."""
+    """views.raster_kernel's (kernel, its parameter vector), or None (with a warning, once per
+    process) where numba fails to load: then every view is ray-cast."""
     try:
-        from . import raster_kernel
+        from .raster_kernel import raster_parameters, rasterise
     except Exception as error:  # missing or broken (e.g. built for another numpy): ray casting still works
         warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
         return None
-    return raster_kernel
+    return rasterise, raster_parameters
 
 
 @dataclass(frozen=True)
