@@ -1,6 +1,7 @@
 """The rasteriser (views.raster_kernel) against open3d's ray casting, which it replaces for primary
 visibility: the same G-buffers on the demo mesh and CesiumMan, up to open3d's float32 rounding."""
 
+import functools
 import sys
 
 import pytest
@@ -8,6 +9,7 @@ import torch
 import torch.nn.functional as F
 
 from tests.views.test_gbuffer import quad, sequence
+from tex4d_core import cpu_threads
 from tex4d_core.export.preview_render import preview_rig
 from tex4d_core.mesh import MeshSequence, load_mesh_sequence
 from tex4d_core.uv import unwrap_uvs
@@ -210,7 +212,7 @@ def test_a_view_with_corners_behind_its_camera_is_ray_cast_the_others_rasterised
 
 
 def test_without_numba_every_view_is_ray_cast_with_a_warning(monkeypatch):
-    # its import fails, as where numba is missing
-    monkeypatch.setitem(sys.modules, "tex4d_core.views.raster_kernel", None)
+    monkeypatch.setitem(sys.modules, "numba", None)  # `import numba` now fails
+    monkeypatch.setattr(cpu_threads, "_numba_loads", functools.cache(cpu_threads._numba_loads.__wrapped__))
     with pytest.warns(RuntimeWarning, match="numba is not available"):
-        assert gbuffer._raster_kernels.__wrapped__() is None
+        assert gbuffer._raster_kernels() is None

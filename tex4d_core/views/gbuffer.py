@@ -14,8 +14,6 @@ closer ones to a float64 pixel-centre ray (tests/views/test_rasterised_hits.py).
 from __future__ import annotations
 
 import dataclasses
-import functools
-import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -23,7 +21,7 @@ import numpy as np
 import torch
 
 from .. import host_hooks
-from ..cpu_threads import map_on_workers, one_torch_thread
+from ..cpu_threads import kernel_module, map_on_workers, one_torch_thread
 from ..mesh import MeshSequence, vertex_normals
 from .cameras import CameraRig
 from .rendered_views import GBuffer
@@ -42,10 +40,6 @@ CAST_BYTES_PER_PIXEL = 4 + 4 + 1 + 7
 SURFACE_BYTES_PER_PIXEL = 24 + 8 + 64
 # numba, LLVM and the rasteriser's compiled kernels, loaded by the first G-buffer of a process (measured 111 MB).
 RASTER_KERNEL_BYTES = 112 << 20
-NUMBA_MISSING_WARNING = (
-    "Tex4D: numba is not available ({error}); G-buffers are ray-cast with open3d, 2-3 times slower. "
-    "Install it into the Python that runs the pack for the fast path: pip install numba"
-)
 
 
 def estimate_gbuffer_bytes(num_views: int, num_keyframes: int, image_size: int, full: bool, with_uv: bool) -> int:
@@ -262,16 +256,11 @@ class _FirstHits:
 RAYS_PER_CHUNK = 1 << 18
 
 
-@functools.cache
 def _raster_kernels():
-    """views.raster_kernel's (kernel, its parameter vector), or None (with a warning, once per
-    process) where numba fails to load: then every view is ray-cast."""
-    try:
-        from .raster_kernel import raster_parameters, rasterise
-    except Exception as error:  # missing or broken (e.g. built for another numpy): ray casting still works
-        warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
-        return None
-    return rasterise, raster_parameters
+    """views.raster_kernel's (kernel, its parameter vector), or None where numba cannot be loaded:
+    then every view is ray-cast."""
+    module = kernel_module("views.raster_kernel")
+    return None if module is None else (module.rasterise, module.raster_parameters)
 
 
 @dataclass(frozen=True)

@@ -29,18 +29,10 @@ import math
 import numba
 import numpy as np
 
+from ..cpu_threads import compiled
+
 # Entries of the parameter vector.
 _SCALE, _HALF, _PERSPECTIVE, _PARAMETERS = range(4)
-
-
-def _compiled(signature: str, function):
-    """function compiled now by numba for `signature`, cached on disk when numba has somewhere
-    writable to cache it, else compiled in every process."""
-    options = {"nogil": True, "error_model": "numpy"}
-    try:
-        return numba.njit(signature, cache=True, **options)(function)
-    except RuntimeError:  # numba's "cannot cache function ...: no locator available"
-        return numba.njit(signature, **options)(function)
 
 
 _inlined = numba.njit(inline="always", error_model="numpy")
@@ -167,7 +159,7 @@ _SIGNATURE = (
     "(float32[:, ::1], int32[:, ::1], float64[:, :, ::1], float64[:, ::1], float64[::1], int64[:, ::1], int64[::1],"
     " boolean[::1], float32[::1], int32[::1], float32[:, ::1])"
 )
-rasterise = _compiled(_SIGNATURE, _rasterise)
+rasterise = compiled(_SIGNATURE, _rasterise)
 
 
 def raster_parameters(perspective: bool, scale: float, image_size: int) -> np.ndarray:
