@@ -2,6 +2,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from tex4d_core.texture import texture_fill
 from tex4d_core.texture.texture_fill import (
     NOTHING_KNOWN_COLOUR,
     fill_texture,
@@ -160,3 +161,25 @@ def test_pull_push_of_tiny_images_writes_what_the_dense_pyramid_gives(height, wi
     image = torch.rand(height, width, 3, generator=generator)
     region = torch.ones_like(known)
     torch.testing.assert_close(pull_push_fill(image, known), _dense_pull_push(image, known, region), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("height, width", [(96, 96), (75, 50)])
+def test_the_compiled_fill_writes_the_torch_fills_texture_to_the_bit(height, width, monkeypatch):
+    """On the CPU the first pull level and the gutters run as compiled loops (texture.fill_kernel),
+    with the torch forms' float32 arithmetic in their order: the same texture, bit for bit."""
+    generator = torch.Generator().manual_seed(height + width)
+    rows, cols = torch.meshgrid(torch.linspace(0, 1, height), torch.linspace(0, 1, width), indexing="ij")
+    chart = (torch.sin(rows * 17.0) * torch.cos(cols * 13.0)) > -0.3
+    known = chart & (torch.rand(height, width, generator=generator) > 0.1)
+    image = torch.where(known[..., None], torch.rand(height, width, 3, generator=generator), 0.0)
+    plan = plan_texture_fill(known, chart)
+    assert texture_fill._fill_kernels() is not None
+    compiled = image.clone()
+    fill_texture_in_place(compiled, plan)
+
+    monkeypatch.setattr(texture_fill, "_fill_kernels", lambda: None)
+    in_torch = image.clone()
+    fill_texture_in_place(in_torch, plan)
+
+    assert not torch.equal(compiled, image)
+    assert torch.equal(compiled, in_torch)

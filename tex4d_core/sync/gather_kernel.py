@@ -7,9 +7,8 @@ depth and accumulates the cos^alpha-weighted samples of the pairs that no tap sh
 for. The few pairs whose taps do (suspects) are listed for the occlusion ray, and those that the
 ray finds unblocked are added afterwards.
 
-Imported only where the CPU path runs (numba is slow to load and may be missing). The kernels are
-cached on disk where numba finds a writable place (the package's __pycache__, else NUMBA_CACHE_DIR or
-the user's cache folder); where it finds none, they are compiled once per process instead.
+Imported only where the CPU path runs (numba is slow to load and may be missing); compiled and
+cached as compiled_loops says.
 
 The kernels take plain arrays only: numba's parallel loops lose writes made through arrays unpacked
 from a tuple argument (numba 0.68).
@@ -24,6 +23,7 @@ import numba
 import numpy as np
 import torch
 
+from ..compiled_loops import compiled
 from ..views import CameraRig
 from .view_taps import MAX_SLOPE, NEGLIGIBLE_VIEW_WEIGHT, TAP_DEPTH_FOOTPRINTS, pixel_footprint
 
@@ -39,16 +39,6 @@ _CULL_MARGIN = np.float32(1e-4)
 _SCALE, _PIXEL_WIDTH, _FOOTPRINTS, _MAX_SLOPE, _OCCLUSION, _ALPHA, _PERSPECTIVE, _NEGLIGIBLE, _PARAMETERS = range(9)
 # Pair outcomes of _add_pair.
 _UNSEEN, _ADDED, _SUSPECT = 0, 1, 2
-
-
-def _compiled(signature: str, function, parallel: bool = False):
-    """function compiled now by numba for `signature`, cached on disk when numba has somewhere
-    writable to cache it, else compiled in every process."""
-    options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
-    try:
-        return numba.njit(signature, cache=True, **options)(function)
-    except RuntimeError:  # numba's "cannot cache function ...: no locator available"
-        return numba.njit(signature, **options)(function)
 
 
 _inlined = numba.njit(inline="always", error_model="numpy")
@@ -440,20 +430,20 @@ _ATLAS = "int32[:, ::1], float32[:, ::1], int32[::1]"  # corners, barycentrics, 
 _FRAME = "float32[:, ::1], float32[:, ::1], float32[:, :, ::1]"  # vertices, vertex normals, face table
 _VIEWS = "float32[:, ::1], float32[::1], float32[:, :, :, :], float32[:, :, ::1]"  # cameras, parameters, images, depth
 _OUT = "float32[:, ::1], float32[::1]"  # values, weight
-_gather_unsuspected_kernel = _compiled(
+_gather_unsuspected_kernel = compiled(
     f"({_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT}, uint8[:, ::1])", _gather_unsuspected, parallel=True
 )
-_suspect_pairs_kernel = _compiled(
+_suspect_pairs_kernel = compiled(
     "(uint8[:, ::1], int64[::1], int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1])", _suspect_pairs
 )
-_add_pairs_kernel = _compiled(
+_add_pairs_kernel = compiled(
     f"(int64[::1], int64[::1], int64[::1], {_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT})", _add_pairs, parallel=True
 )
-_normalise_kernel = _compiled(f"({_OUT})", _normalise, parallel=True)
-_surface_depth_kernel = _compiled(
+_normalise_kernel = compiled(f"({_OUT})", _normalise, parallel=True)
+_surface_depth_kernel = compiled(
     "(boolean[:, :, :], float32[:, :, :], float32[:, :, ::1])", _surface_depth, parallel=True
 )
-_face_views_kernel = _compiled(
+_face_views_kernel = compiled(
     "(int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1], float32[::1], float32[:, :, ::1])",
     _face_views,
     parallel=True,

@@ -17,11 +17,15 @@ the only full-resolution texels the push writes) with the first level's texels t
 read, and each gutter texel's nearest chart texel. Filling a keyframe in place
 (`fill_texture_in_place`) then reads the full-resolution texture once, for the first pull level,
 pushes down to the second level everywhere and below it only where the targets read, and writes
-only the targets and the gutters: no full-size temporaries.
+only the targets and the gutters: no full-size temporaries. On the CPU, the two passes over the
+whole texture (the first pull level and the gutters' copy) run as compiled loops where numba
+loads (texture.fill_kernel; the same to the bit), else in torch.
 """
 
 from __future__ import annotations
 
+import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,7 +59,7 @@ def plan_pull_push(known: torch.Tensor, region: torch.Tensor | None = None) -> P
     known = known.bool() & region
     width = known.shape[1]
     targets = (region & ~known).reshape(-1).nonzero()[:, 0]
-    weight_sum = _first_level_sums(known[..., None].float()).permute(2, 0, 1)[None]
+    weight_sum = _first_level_sums(known[..., None].float()).permute(2, 0, 1).contiguous()[None]
     levels = [(weight_sum.clamp(max=1.0), weight_sum.clamp_min(1e-12))]
     while max(weight_sum.shape[-2:]) > 1:
         weight_sum = F.avg_pool2d(_padded_to_even(levels[-1][0]), 2, divisor_override=1)
@@ -90,7 +94,7 @@ def pull_push_in_place(image: torch.Tensor, plan: PullPushPlan) -> None:
         flat[plan.targets] = NOTHING_KNOWN_COLOUR
         return
     # Pull: each level is the weighted mean of the one below (the first: of the known texels).
-    colour = _first_level_sums(image).permute(2, 0, 1).contiguous()[None] / plan.levels[0][1]
+    colour = _first_level_colour(image, plan.levels[0][1])
     pyramid = [colour]
     for (weight, _), (_, divisor) in zip(plan.levels[:-1], plan.levels[1:]):
         pyramid.append(F.avg_pool2d(_padded_to_even(pyramid[-1] * weight), 2, divisor_override=1) / divisor)
@@ -125,6 +129,17 @@ def pull_push_fill(image: torch.Tensor, known: torch.Tensor, region: torch.Tenso
     filled = image.clone(memory_format=torch.contiguous_format)
     filled.view(-1, image.shape[-1])[plan.targets] = zeroed.view(-1, image.shape[-1])[plan.targets]
     return filled
+
+
+def _first_level_colour(image: torch.Tensor, divisor: torch.Tensor) -> torch.Tensor:
+    """(H, W, C) image, (1, 1, h, w) first-level divisors -> (1, C, h, w) float32 first pull level:
+    the sums of the image's 2x2 blocks over the divisors."""
+    kernels = _fill_kernels() if _kernel_can_read((image, divisor)) else None
+    if kernels is None:
+        return _first_level_sums(image).permute(2, 0, 1).contiguous()[None] / divisor
+    colour = torch.empty(1, image.shape[-1], *divisor.shape[-2:])
+    kernels.first_level(image.numpy(), divisor[0, 0].numpy(), colour[0].numpy())
+    return colour
 
 
 def _first_level_sums(image: torch.Tensor) -> torch.Tensor:
@@ -217,7 +232,11 @@ def fill_texture_in_place(image: torch.Tensor, plan: FillPlan) -> None:
     pull-push filled, gutters dilated, in place."""
     pull_push_in_place(image, plan.pull_push)
     flat = image.view(-1, image.shape[-1])
-    flat.index_copy_(0, plan.gutters, flat.index_select(0, plan.gutter_sources))
+    kernels = _fill_kernels() if _kernel_can_read((flat,), (plan.gutters, plan.gutter_sources)) else None
+    if kernels is None:
+        flat.index_copy_(0, plan.gutters, flat.index_select(0, plan.gutter_sources))
+    else:
+        kernels.copy_rows(flat.numpy(), plan.gutters.numpy(), plan.gutter_sources.numpy())
 
 
 def fill_texture(image: torch.Tensor, plan: FillPlan) -> torch.Tensor:
@@ -225,3 +244,26 @@ def fill_texture(image: torch.Tensor, plan: FillPlan) -> torch.Tensor:
     filled = torch.where(plan.pull_push.known[..., None], image, 0.0)
     fill_texture_in_place(filled, plan)
     return filled
+
+
+def _kernel_can_read(floats: tuple[torch.Tensor, ...], indices: tuple[torch.Tensor, ...] = ()) -> bool:
+    """Whether fill_kernel's loops take these float32 values and int64 indices as they are: contiguous on the CPU."""
+    return (
+        all(tensor.dtype == torch.float32 for tensor in floats)
+        and all(tensor.dtype == torch.int64 for tensor in indices)
+        and all(tensor.device.type == "cpu" and tensor.is_contiguous() for tensor in (*floats, *indices))
+    )
+
+
+@functools.cache
+def _fill_kernels():
+    """texture.fill_kernel, or None where numba fails to load (the torch forms then run; the bake's
+    gather has said why, with a warning)."""
+    try:
+        with warnings.catch_warnings():
+            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
+            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            from . import fill_kernel
+    except Exception:  # missing or broken (e.g. built for another numpy): the torch forms still work
+        return None
+    return fill_kernel
