@@ -82,6 +82,21 @@ def test_the_cpu_kernel_and_the_torch_path_agree(cesium_man):
     assert abs(kernel.rays_cast - torch_path.rays_cast) <= 1e-4 * kernel.rays_cast
 
 
+def test_the_cpu_kernel_reads_half_precision_views_as_their_float32_values(cesium_man):
+    """With fp16 intermediates the views come as float16: the kernel converts each keyframe's into
+    one float32 copy that it keeps between keyframes, and must gather what their float32 values give."""
+    views, layout, images = cesium_man
+    half = images.half()
+    gather = KeyframeGather(views.rig, layout, torch.device("cpu"))
+    for k in range(2):
+        values, weight = _gather(gather, views, half, k)
+        expected, expected_weight = _gather(
+            KeyframeGather(views.rig, layout, torch.device("cpu")), views, half.float(), k
+        )
+        assert torch.equal(values, expected) and torch.equal(weight, expected_weight)
+    assert gather.float_images.shape == half[:, 0].shape
+
+
 @pytest.mark.parametrize("device", DEVICES)
 def test_the_gather_runs_on_the_hosts_device(device, cesium_man):
     views, layout, images = cesium_man

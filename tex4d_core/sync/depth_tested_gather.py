@@ -75,6 +75,7 @@ class KeyframeGather:
                 layout.faces.to(torch.int32).numpy(),
             )
             self.kernel = compiled_gather(rig, atlas)
+            self.float_images = torch.empty(0)  # the kernel's float32 copy of half-precision views, reused
         else:
             self.device_layout = dataclasses.replace(
                 layout,
@@ -113,9 +114,8 @@ class KeyframeGather:
         rays = _OcclusionRays(self.rig, vertices, self.layout.faces, occlusion)
         vertex_normals = self.layout.welded_vertex_normals(vertices)
         frame = (_contiguous(vertices), _contiguous(vertex_normals))
-        # The views are read where they are, without a copy (strided views of the IMAGE batch are fine).
         views = (
-            images.detach().cpu().float().numpy(),
+            self._float32_images(images),
             mask.detach().cpu().numpy(),
             depth.detach().cpu().float().numpy(),
         )
@@ -127,6 +127,18 @@ class KeyframeGather:
 
         kernel(frame, views, occlusion, alpha, rays_blocked, values.numpy(), weight.numpy())
         self.rays_cast += rays.cast
+
+    def _float32_images(self, images: torch.Tensor) -> np.ndarray:
+        """The views' images as the kernel reads them: float32 ones where they are, without a copy
+        (strided views of the IMAGE batch are fine); others (float16 with fp16 intermediates)
+        converted into float_images, kept between keyframes: a new array each time took 4x as
+        long as the conversion itself, in page faults."""
+        images = images.detach().cpu()
+        if images.dtype == torch.float32:
+            return images.numpy()
+        if self.float_images.shape != images.shape:
+            self.float_images = torch.empty(images.shape)
+        return self.float_images.copy_(images).numpy()
 
     def _gather_torch(self, vertices, images, mask, depth, alpha):
         rig, layout, device = self.rig, self.device_layout, self.device

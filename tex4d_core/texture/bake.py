@@ -122,10 +122,13 @@ def bake_keyframe_textures(
         known[texels] = seen.any(dim=0)
         chart = layout.lookup >= 0
         plan = plan_texture_fill(known.reshape(size, size), chart.reshape(size, size))
+        # Half-precision textures are filled in a float32 copy, one for all keyframes (a new one each
+        # time took longer in page faults than the copying).
+        float_texture = None if dtype == torch.float32 else torch.empty(size, size, 3)
         for k in range(num_keyframes):
             host_hooks.check_interrupted()
             texture = textures[k].view(size, size, 3)
-            filled = texture if dtype == torch.float32 else texture.float()
+            filled = texture if float_texture is None else float_texture.copy_(texture)
             fill_texture_in_place(filled, plan)
             if filled is not texture:
                 texture.copy_(filled)
