@@ -7,6 +7,8 @@ mid-sized ops (a frame's normals, a texture's conversion to 8 bits) then run sev
 than on one thread (the vertex normals of a 6k-face frame: 0.7 ms on one thread, 8-30 ms on two).
 So work that parallelises by itself runs inside one_torch_thread(), and per-item work that
 releases the GIL (torch, numpy, zlib and Pillow's encoders do) runs on map_on_workers' threads.
+Loops of our own that run on all the cores are compiled by numba (`compiled`: sync.gather_kernel,
+texture.fill_kernel).
 """
 
 from __future__ import annotations
@@ -76,3 +78,17 @@ def map_on_workers(
         while pending:
             finish_first()
     return results
+
+
+def compiled(signature: str, function, parallel: bool = False):
+    """function compiled now by numba for `signature`, without the GIL, cached on disk where numba
+    finds a writable place (beside the source in __pycache__, else NUMBA_CACHE_DIR or the user's
+    cache folder), else compiled in every process. numba is imported here, by the kernel modules
+    only: it is slow to load and may be missing."""
+    import numba
+
+    options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
+    try:
+        return numba.njit(signature, cache=True, **options)(function)
+    except RuntimeError:  # numba's "cannot cache function ...: no locator available"
+        return numba.njit(signature, **options)(function)

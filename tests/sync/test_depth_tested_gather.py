@@ -135,7 +135,7 @@ def test_kernels_compile_where_numba_has_no_cache_folder():
     """numba caches a function beside its source file, or in NUMBA_CACHE_DIR or the user's cache
     folder; where none is writable (here: a function with no source file at all) it cannot cache,
     and the kernel is compiled in the process instead of failing."""
-    from tex4d_core.compiled_loops import compiled
+    from tex4d_core.cpu_threads import compiled
 
     namespace: dict = {}
     exec(compile("def twice(values):\n    return values * 2\n", "<no file>", "exec"), namespace)

@@ -8,7 +8,7 @@ for. The few pairs whose taps do (suspects) are listed for the occlusion ray, an
 ray finds unblocked are added afterwards.
 
 Imported only where the CPU path runs (numba is slow to load and may be missing); compiled and
-cached as compiled_loops says.
+cached as cpu_threads.compiled says.
 
 The kernels take plain arrays only: numba's parallel loops lose writes made through arrays unpacked
 from a tuple argument (numba 0.68).
@@ -23,7 +23,7 @@ import numba
 import numpy as np
 import torch
 
-from ..compiled_loops import compiled
+from ..cpu_threads import compiled
 from ..views import CameraRig
 from .view_taps import MAX_SLOPE, NEGLIGIBLE_VIEW_WEIGHT, TAP_DEPTH_FOOTPRINTS, pixel_footprint
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numba
 
-from ..compiled_loops import compiled
+from ..cpu_threads import compiled
 
 
 def _first_level(image, divisor, out):

@@ -137,8 +137,9 @@ def _first_level_colour(image: torch.Tensor, divisor: torch.Tensor) -> torch.Ten
     kernels = _fill_kernels() if _kernel_can_read((image, divisor)) else None
     if kernels is None:
         return _first_level_sums(image).permute(2, 0, 1).contiguous()[None] / divisor
+    first_level, _ = kernels
     colour = torch.empty(1, image.shape[-1], *divisor.shape[-2:])
-    kernels.first_level(image.numpy(), divisor[0, 0].numpy(), colour[0].numpy())
+    first_level(image.numpy(), divisor[0, 0].numpy(), colour[0].numpy())
     return colour
 
 
@@ -236,7 +237,8 @@ def fill_texture_in_place(image: torch.Tensor, plan: FillPlan) -> None:
     if kernels is None:
         flat.index_copy_(0, plan.gutters, flat.index_select(0, plan.gutter_sources))
     else:
-        kernels.copy_rows(flat.numpy(), plan.gutters.numpy(), plan.gutter_sources.numpy())
+        _, copy_rows = kernels
+        copy_rows(flat.numpy(), plan.gutters.numpy(), plan.gutter_sources.numpy())
 
 
 def fill_texture(image: torch.Tensor, plan: FillPlan) -> torch.Tensor:
@@ -257,13 +259,13 @@ def _kernel_can_read(floats: tuple[torch.Tensor, ...], indices: tuple[torch.Tens
 
 @functools.cache
 def _fill_kernels():
-    """texture.fill_kernel, or None where numba fails to load (the torch forms then run; the bake's
-    gather has said why, with a warning)."""
+    """texture.fill_kernel's (first_level, copy_rows), or None where numba fails to load (the torch
+    forms then run; the bake's gather has said why, with a warning)."""
     try:
         with warnings.catch_warnings():
             # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
             warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from . import fill_kernel
+            from .fill_kernel import copy_rows, first_level
     except Exception:  # missing or broken (e.g. built for another numpy): the torch forms still work
         return None
-    return fill_kernel
+    return first_level, copy_rows
