@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import one_torch_thread
 from ..uv import TexelLayout
 from ..views import CameraRig, raycasting_scene
 from .view_taps import (
@@ -106,7 +107,10 @@ class KeyframeGather:
             return out[0].copy_(values), out[1].copy_(weight)
         num_texels, channels = self.layout.num_texels, images.shape[-1]
         values, weight = out if out is not None else (torch.empty(num_texels, channels), torch.empty(num_texels))
-        self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha), values, weight)
+        # Around the kernels, torch runs only small ops (a frame's normals, the rays' ends), which a
+        # second torch thread slows down several times (cpu_threads); numba's threads are its own.
+        with one_torch_thread():
+            self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha), values, weight)
         return values, weight
 
     def _gather_compiled(self, kernel, vertices, images, mask, depth, alpha, values, weight):
