@@ -36,6 +36,8 @@ from . import host_hooks
 
 T = TypeVar("T")
 QUEUED_PER_WORKER = 2  # items submitted ahead of the first unfinished one, per worker
+# numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
+TBB_WARNING = "The TBB threading layer requires"
 NUMBA_MISSING_WARNING = (
     "Tex4D: numba is not available ({error}); the bake, G-buffers, depth images and UV layouts run on "
     "their slower torch and open3d paths on the CPU. Install it into the Python that runs the pack for "
@@ -100,15 +102,16 @@ def kernel_module(name: str) -> ModuleType | None:
     cannot be loaded."""
     if not _numba_loads():
         return None
-    return importlib.import_module(f"{__package__}.{name}")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=TBB_WARNING)
+        return importlib.import_module(f"{__package__}.{name}")
 
 
 @functools.cache
 def _numba_loads() -> bool:
     try:
         with warnings.catch_warnings():
-            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
-            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
+            warnings.filterwarnings("ignore", message=TBB_WARNING)
             import numba  # noqa: F401
     except Exception as error:  # missing or broken (e.g. built for another numpy)
         warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=4)

@@ -8,9 +8,10 @@ import torch
 
 import tex4d_core.sync
 from tests.devices import DEVICES, DeviceHost
+from tex4d_core import cpu_threads
 from tex4d_core.host_hooks import use_host
 from tex4d_core.mesh.mesh_loading import load_mesh_sequence
-from tex4d_core.sync import build_view_texel_map, depth_tested_gather
+from tex4d_core.sync import build_view_texel_map
 from tex4d_core.sync.depth_tested_gather import KeyframeGather
 from tex4d_core.uv.uv_raster import rasterize_uv_layout
 from tex4d_core.views import Views
@@ -82,6 +83,21 @@ def test_the_cpu_kernel_and_the_torch_path_agree(cesium_man):
     assert abs(kernel.rays_cast - torch_path.rays_cast) <= 1e-4 * kernel.rays_cast
 
 
+def test_the_cpu_kernel_reads_half_precision_views_as_their_float32_values(cesium_man):
+    """With fp16 intermediates the views come as float16: the kernel converts each keyframe's into
+    one float32 copy that it keeps between keyframes, and must gather what their float32 values give."""
+    views, layout, images = cesium_man
+    half = images.half()
+    gather = KeyframeGather(views.rig, layout, torch.device("cpu"))
+    for k in range(2):
+        values, weight = _gather(gather, views, half, k)
+        expected, expected_weight = _gather(
+            KeyframeGather(views.rig, layout, torch.device("cpu")), views, half.float(), k
+        )
+        assert torch.equal(values, expected) and torch.equal(weight, expected_weight)
+    assert gather.float_images.shape == half[:, 0].shape
+
+
 @pytest.mark.parametrize("device", DEVICES)
 def test_the_gather_runs_on_the_hosts_device(device, cesium_man):
     views, layout, images = cesium_man
@@ -100,7 +116,7 @@ def test_without_numba_the_cpu_gather_warns_once_and_runs_the_torch_path(cesium_
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba raises ImportError
     monkeypatch.delitem(sys.modules, "tex4d_core.sync.gather_kernel", raising=False)
     monkeypatch.delattr(tex4d_core.sync, "gather_kernel", raising=False)
-    depth_tested_gather._compiled_gather.cache_clear()
+    cpu_threads._numba_loads.cache_clear()
     try:
         with pytest.warns(RuntimeWarning, match="pip install numba"):
             gather = KeyframeGather(views.rig, layout, torch.device("cpu"))
@@ -110,7 +126,7 @@ def test_without_numba_the_cpu_gather_warns_once_and_runs_the_torch_path(cesium_
         values, weight = _gather(gather, views, images, 0)
     finally:
         monkeypatch.undo()
-        depth_tested_gather._compiled_gather.cache_clear()
+        cpu_threads._numba_loads.cache_clear()
     assert gather.kernel is None
     assert torch.equal(weight > 0, expected_weight > 0)
     torch.testing.assert_close(values, expected, rtol=0, atol=1e-4)
@@ -120,11 +136,11 @@ def test_kernels_compile_where_numba_has_no_cache_folder():
     """numba caches a function beside its source file, or in NUMBA_CACHE_DIR or the user's cache
     folder; where none is writable (here: a function with no source file at all) it cannot cache,
     and the kernel is compiled in the process instead of failing."""
-    from tex4d_core.sync.gather_kernel import _compiled
+    from tex4d_core.cpu_threads import compiled
 
     namespace: dict = {}
     exec(compile("def twice(values):\n    return values * 2\n", "<no file>", "exec"), namespace)
-    twice = _compiled("(float32[::1],)", namespace["twice"])
+    twice = compiled("(float32[::1],)", namespace["twice"])
     assert twice(torch.ones(3).numpy()).tolist() == [2.0, 2.0, 2.0]
 
 

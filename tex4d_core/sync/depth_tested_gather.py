@@ -24,13 +24,12 @@ Two implementations of one computation, sharing view_taps' constants and formula
 from __future__ import annotations
 
 import dataclasses
-import functools
-import warnings
 
 import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import kernel_module, one_torch_thread
 from ..uv import TexelLayout
 from ..views import CameraRig, raycasting_scene
 from .view_taps import (
@@ -47,10 +46,6 @@ from .view_taps import (
 
 # Texels per batch of the torch path: the (n, V, 4, 4) tap samples stay a few tens of MB.
 TEXELS_PER_BATCH = 65_536
-NUMBA_MISSING_WARNING = (
-    "Tex4D: numba is not available ({error}); the bake runs on its slower torch path on the CPU. "
-    "Install it into the Python that runs the pack for the fast one: pip install numba"
-)
 
 
 class KeyframeGather:
@@ -75,6 +70,7 @@ class KeyframeGather:
                 layout.faces.to(torch.int32).numpy(),
             )
             self.kernel = compiled_gather(rig, atlas)
+            self.float_images = torch.empty(0)  # the kernel's float32 copy of half-precision views, reused
         else:
             self.device_layout = dataclasses.replace(
                 layout,
@@ -105,7 +101,10 @@ class KeyframeGather:
             return out[0].copy_(values), out[1].copy_(weight)
         num_texels, channels = self.layout.num_texels, images.shape[-1]
         values, weight = out if out is not None else (torch.empty(num_texels, channels), torch.empty(num_texels))
-        self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha), values, weight)
+        # Around the kernels, torch runs only small ops (a frame's normals, the rays' ends), which a
+        # second torch thread slows down several times (cpu_threads); numba's threads are its own.
+        with one_torch_thread():
+            self._gather_compiled(self.kernel, vertices, images, mask, depth, float(alpha), values, weight)
         return values, weight
 
     def _gather_compiled(self, kernel, vertices, images, mask, depth, alpha, values, weight):
@@ -113,9 +112,8 @@ class KeyframeGather:
         rays = _OcclusionRays(self.rig, vertices, self.layout.faces, occlusion)
         vertex_normals = self.layout.welded_vertex_normals(vertices)
         frame = (_contiguous(vertices), _contiguous(vertex_normals))
-        # The views are read where they are, without a copy (strided views of the IMAGE batch are fine).
         views = (
-            images.detach().cpu().float().numpy(),
+            self._float32_images(images),
             mask.detach().cpu().numpy(),
             depth.detach().cpu().float().numpy(),
         )
@@ -127,6 +125,18 @@ class KeyframeGather:
 
         kernel(frame, views, occlusion, alpha, rays_blocked, values.numpy(), weight.numpy())
         self.rays_cast += rays.cast
+
+    def _float32_images(self, images: torch.Tensor) -> np.ndarray:
+        """The views' images as the kernel reads them: float32 ones where they are, without a copy
+        (strided views of the IMAGE batch are fine); others (float16 with fp16 intermediates)
+        converted into float_images, kept between keyframes: a new array each time took 4x as
+        long as the conversion itself, in page faults."""
+        images = images.detach().cpu()
+        if images.dtype == torch.float32:
+            return images.numpy()
+        if self.float_images.shape != images.shape:
+            self.float_images = torch.empty(images.shape)
+        return self.float_images.copy_(images).numpy()
 
     def _gather_torch(self, vertices, images, mask, depth, alpha):
         rig, layout, device = self.rig, self.device_layout, self.device
@@ -231,15 +241,7 @@ def gather_keyframe_views(
     return KeyframeGather(rig, layout)(vertices, images, mask, depth, alpha)
 
 
-@functools.cache
 def _compiled_gather():
-    """sync.gather_kernel's CompiledGather, or None (with a warning, once per process) where numba fails to load."""
-    try:
-        with warnings.catch_warnings():
-            # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
-            warnings.filterwarnings("ignore", message="The TBB threading layer requires")
-            from .gather_kernel import CompiledGather
-    except Exception as error:  # missing or broken (e.g. built for another numpy): the torch path still works
-        warnings.warn(NUMBA_MISSING_WARNING.format(error=error), RuntimeWarning, stacklevel=3)
-        return None
-    return CompiledGather
+    """sync.gather_kernel's CompiledGather, or None where numba cannot be loaded (the torch path then runs)."""
+    module = kernel_module("sync.gather_kernel")
+    return None if module is None else module.CompiledGather
