@@ -3,6 +3,7 @@ import pytest
 import torch
 
 from tests.devices import DEVICES
+from tex4d_core.export import image_files
 from tex4d_core.export.image_files import to_uint8
 
 
@@ -34,3 +35,21 @@ def test_overwriting_conversion_gives_the_same_pixels():
 def test_a_device_image_converts_to_the_same_pixels(device):
     image = _image()
     np.testing.assert_array_equal(to_uint8(image.to(device)), to_uint8(image))
+
+
+def test_an_image_made_by_blocks_of_rows_gives_the_pixels_of_the_whole(monkeypatch):
+    monkeypatch.setattr(image_files, "BLOCK_VALUES", 2 * 11 * 3)  # blocks of 2 rows: 4 of them and 1 row
+    image = _image()
+    asked = []
+
+    def rows(block: slice, out):
+        asked.append((block.start, block.stop, out is not None))
+        values = image[block].clone()
+        return values if out is None else out.copy_(values)
+
+    np.testing.assert_array_equal(image_files.to_uint8_by_rows(9, 11, rows), to_uint8(image))
+    # the blocks cover the rows once, in order, and each full block after the first reuses the one before
+    assert asked == [(0, 2, False), (2, 4, True), (4, 6, True), (6, 8, True), (8, 9, False)]
+    np.testing.assert_array_equal(
+        image_files.to_uint8_by_rows(9, 11, lambda block, out: image[block].clone(), on_cpu=False), to_uint8(image)
+    )

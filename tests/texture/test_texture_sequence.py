@@ -132,3 +132,14 @@ def test_frames_written_into_a_given_tensor_equal_new_ones(dtype):
         assert torch.equal(written, seq.frame(index))
     out.fill_(0.0)
     assert torch.equal(seq.keyframe_textures, keys)  # the keyframes are never handed out
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_a_frames_rows_are_those_rows_of_the_whole_frame(dtype):
+    keys = (torch.rand(3, 8, 8, 3) * 1.2).to(dtype)
+    seq = TextureSequence(keys, torch.tensor([0, 3, 6]), 9, "extrapolate")  # keyframes, blends, clamped frames
+    for index in range(9):
+        assert torch.equal(seq.frame(index, rows=slice(2, 5)), seq.frame(index)[2:5])
+        out = torch.full((3, 8, 3), -1.0)
+        assert torch.equal(seq.frame(index, out, slice(5, 8)), seq.frame(index)[5:])
+        assert torch.equal(out, seq.frame(index)[5:])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -15,17 +16,46 @@ PNG_COMPRESS_LEVEL = 4
 IMAGE_FORMATS = {"png": ("PNG", "image/png"), "jpeg": ("JPEG", "image/jpeg")}
 
 
+# Values per block of to_uint8_by_rows: a block's float32 rows (128 KB) stay in the core's cache through
+# every pass over them, which a whole frame's (28 MB at 1536^2) does not.
+BLOCK_VALUES = 32768
+
+
 def to_uint8(image: torch.Tensor, overwrite: bool = False) -> np.ndarray:
     """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded. overwrite=True scales `image` itself in
     place, saving a frame-sized copy: for a temporary of the caller's own."""
     if image.dim() != 3 or image.shape[-1] != 3:
         raise ValueError(f"expected an (H, W, 3) image, got {tuple(image.shape)}")
     scaled = image.detach().float()
-    scaled = scaled.clamp_(0, 1) if overwrite else scaled.clamp(0, 1)  # the steps after it work in place
-    scaled.mul_(255).round_()
+    scaled = _scaled_to_255(scaled.clamp_(0, 1) if overwrite else scaled.clamp(0, 1))
     if scaled.device.type == "cpu":  # numpy casts whole numbers to uint8 ~5x faster than torch on the CPU
         return scaled.numpy().astype(np.uint8)
     return scaled.to(torch.uint8).cpu().numpy()  # on a device: convert there, move a quarter of the bytes
+
+
+def to_uint8_by_rows(
+    height: int, width: int, rows: Callable[[slice, torch.Tensor | None], torch.Tensor], on_cpu: bool = True
+) -> np.ndarray:
+    """The (height, width, 3) uint8 pixels of an image that rows(slice, out) makes a block of rows at a time
+    (float in 0..1, into `out`, the previous block's tensor of that shape, where it is not None), the same
+    pixels as to_uint8 of the whole image. On the CPU each block is made, scaled and cast while it is in
+    cache; an image on a device (on_cpu False) is made whole, as to_uint8 takes it."""
+    if not on_cpu:
+        return to_uint8(rows(slice(0, height), None), overwrite=True)
+    pixels = np.empty((height, width, 3), dtype=np.uint8)
+    step = max(1, BLOCK_VALUES // (3 * width))
+    block: torch.Tensor | None = None
+    for start in range(0, height, step):
+        stop = min(start + step, height)
+        out = None if block is None or stop - start != block.shape[0] else block
+        block = _scaled_to_255(rows(slice(start, stop), out).clamp_(0, 1))
+        pixels[start:stop] = block.numpy()  # numpy's cast, as to_uint8's
+    return pixels
+
+
+def _scaled_to_255(image: torch.Tensor) -> torch.Tensor:
+    """A float image clamped to 0..1 scaled in place to whole numbers 0..255 (halves to even)."""
+    return image.mul_(255).round_()
 
 
 def _pil_image(image: torch.Tensor):

@@ -121,10 +121,12 @@ def save_texture_sequence(
         with host_hooks.progress(textures.num_frames + 1, "Saving texture sequence") as progress:
             write_png_sequence(
                 [folder / texture_file_name(frame) for frame in range(textures.num_frames)],
-                textures.frame,  # into the worker's previous frame
+                lambda frame, rows, out: textures.frame(frame, out, rows),
+                (textures.texture_size, textures.texture_size),
                 int(png_compression),
                 metadata,
                 progress.update,
+                on_cpu=textures.keyframe_textures.device.type == "cpu",
             )
             rest = export_rest_pose(mesh, undo_normalisation)
             if mesh_format == "obj":

@@ -81,14 +81,16 @@ class TextureSequence:
             return k0, k0, 0.0
         return k0, k0 + 1, (frame - start) / (end - start)
 
-    def frame(self, frame: int, out: torch.Tensor | None = None) -> torch.Tensor:
-        """(S, S, 3) float32 texture of `frame`: a new tensor (the sequence's own are never handed out),
-        or written into `out`, an (S, S, 3) float32 tensor on the textures' device, and returned."""
+    def frame(self, frame: int, out: torch.Tensor | None = None, rows: slice = slice(None)) -> torch.Tensor:
+        """(S, S, 3) float32 texture of `frame`, or only its `rows` (the same values as those rows of the whole
+        frame): a new tensor (the sequence's own are never handed out), or written into `out`, a float32
+        tensor of that shape on the textures' device, and returned."""
         k0, k1, w = self.blend_weights(frame)
         if w == 0.0:
-            key = self.keyframe_textures[k0]
+            key = self.keyframe_textures[k0, rows]
             return key.to(torch.float32, copy=True) if out is None else out.copy_(key)
-        blended = torch.lerp(self.keyframe_textures[k0].float(), self.keyframe_textures[k1].float(), w, out=out)
+        start, end = self.keyframe_textures[k0, rows], self.keyframe_textures[k1, rows]
+        blended = torch.lerp(start.float(), end.float(), w, out=out)
         return blended.clamp_(0.0, 1.0) if w > 1.0 else blended
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[torch.Tensor]:
