@@ -5,7 +5,7 @@ import torch
 from tests.devices import DEVICES, DeviceHost
 from tests.export_test_data import QUADRANT_COLOURS, two_key_textures, waving_grid
 from tex4d_core.export.preview_render import frame_colours, preview_rig, render_preview, sample_texture
-from tex4d_core.export.video_export import save_mp4
+from tex4d_core.export.video_export import VIDEO_CRF, save_mp4
 from tex4d_core.host_hooks import use_host
 from tex4d_core.texture import TextureSequence
 
@@ -96,3 +96,9 @@ def test_mp4_reads_back_with_every_frame_at_an_even_size(tmp_path):
     assert decoded[0].shape == (36, 34, 3)
     assert reader.get_meta_data()["fps"] == pytest.approx(12.0)
     assert reader.get_meta_data()["codec"] == "h264"
+
+
+def test_mp4_is_encoded_at_its_quality_with_the_fast_preset(tmp_path):
+    path = save_mp4(tmp_path, "Tex4D/preview", torch.rand(3, 16, 16, 3), 12.0)
+    options = path.read_bytes().split(b"options: ", 1)[1].split(b"\0", 1)[0].decode()  # x264's record of them
+    assert {"ref=1", "subme=2", f"crf={VIDEO_CRF:.1f}"} <= set(options.split())  # veryfast's; medium: ref=3 subme=7

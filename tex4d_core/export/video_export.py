@@ -17,6 +17,9 @@ from .image_files import to_uint8
 from .output_files import write_new_file
 
 VIDEO_CRF = 18  # visually lossless for previews
+# x264's speed/size trade at that quality: veryfast takes ~30-40% less encoder CPU than its default
+# (medium) for files the same to ~18% larger: a preview is written on every run and its size hardly matters.
+VIDEO_PRESET = "veryfast"
 WEBP_QUALITY = 70  # lossy: a preview on a node, small enough to load at once
 
 
@@ -46,7 +49,7 @@ def write_mp4(path: Path, frames: torch.Tensor, fps: float) -> None:
         pix_fmt_out="yuv420p",
         quality=None,  # pyright: ignore[reportArgumentType]  # untyped quality=5 reads as int; None leaves it to -crf
         macro_block_size=1,
-        output_params=["-crf", str(VIDEO_CRF), "-movflags", "+faststart", "-f", "mp4"],
+        output_params=["-crf", str(VIDEO_CRF), "-preset", VIDEO_PRESET, "-movflags", "+faststart", "-f", "mp4"],
     )
     writer.send(None)  # start the encoder
     try:
