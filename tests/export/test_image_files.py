@@ -1,6 +1,9 @@
+import io
+
 import numpy as np
 import pytest
 import torch
+from PIL import Image
 
 from tests.devices import DEVICES
 from tex4d_core.export import image_files
@@ -53,3 +56,12 @@ def test_an_image_made_by_blocks_of_rows_gives_the_pixels_of_the_whole(monkeypat
     np.testing.assert_array_equal(
         image_files.to_uint8_by_rows(9, 11, lambda block, out: image[block].clone(), on_cpu=False), to_uint8(image)
     )
+
+
+def test_encoded_png_and_jpeg_images_decode_to_the_image():
+    image = _image()
+    png, mime = image_files.encode_image(image, "png")
+    assert mime == "image/png"
+    np.testing.assert_array_equal(np.asarray(Image.open(io.BytesIO(png))), to_uint8(image))  # lossless
+    jpeg, mime = image_files.encode_image(image, "jpeg")
+    assert mime == "image/jpeg" and Image.open(io.BytesIO(jpeg)).size == (11, 9)

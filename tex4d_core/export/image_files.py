@@ -13,6 +13,9 @@ from .png_encoder import encode_png
 
 # ComfyUI's own savers use level 4: much faster than the default 6 for a few percent of size.
 PNG_COMPRESS_LEVEL = 4
+# Textures embedded in GLBs: level 1 (run-length, png_encoder) encodes CesiumMan's texture at 1536^2 in 56 ms
+# and 766 KB, where Pillow's level 4 takes 216 ms for 747 KB (the lean encoder's level 4: 91 ms, 850 KB).
+EMBEDDED_PNG_COMPRESS_LEVEL = 1
 IMAGE_FORMATS = {"png": ("PNG", "image/png"), "jpeg": ("JPEG", "image/jpeg")}
 
 
@@ -77,9 +80,8 @@ def encode_image(image: torch.Tensor, image_format: str = "png", jpeg_quality: i
     if image_format not in IMAGE_FORMATS:
         raise ValueError(f"image_format must be one of {tuple(IMAGE_FORMATS)}, got {image_format!r}")
     pil_format, mime_type = IMAGE_FORMATS[image_format]
-    buffer = io.BytesIO()
     if pil_format == "PNG":
-        _pil_image(image).save(buffer, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
-    else:
-        _pil_image(image).save(buffer, format="JPEG", quality=jpeg_quality)
+        return encode_png(to_uint8(image), None, EMBEDDED_PNG_COMPRESS_LEVEL), mime_type
+    buffer = io.BytesIO()
+    _pil_image(image).save(buffer, format="JPEG", quality=jpeg_quality)
     return buffer.getvalue(), mime_type
