@@ -153,6 +153,15 @@ def test_bake_node_shows_each_keyframe_texture_beside_its_coverage(views, temp_d
     assert float((pixels[:, :64] - textures[1]).abs().mean()) < 0.08  # left half: its texture (lossy)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_preview_frames_are_area_means_of_the_texture(dtype):
+    previews = importlib.import_module(f"{load_pack().module_name}.nodes.node_previews")
+    texture = torch.rand(384, 576, 3, generator=torch.Generator().manual_seed(3)).to(dtype)
+    small = previews._preview_sized(texture)  # 192 high: 2x2 blocks
+    assert small.dtype == torch.float32 and small.shape == (192, 288, 3)
+    torch.testing.assert_close(small, texture.float().reshape(192, 2, 288, 2, 3).mean((1, 3)))
+
+
 def test_long_texture_sequences_are_thinned_and_shrunk_to_a_small_preview(temp_dir):
     previews = importlib.import_module(f"{load_pack().module_name}.nodes.node_previews")
     noise = torch.rand(2, 512, 512, 3, generator=torch.Generator().manual_seed(2))
