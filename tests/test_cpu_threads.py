@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from tex4d_core import cpu_threads
-from tex4d_core.cpu_threads import map_on_workers, one_torch_thread, torch_threads
+from tex4d_core.cpu_threads import map_on_workers, one_torch_thread
 from tex4d_core.errors import Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
 
@@ -76,14 +76,6 @@ def test_workers_run_in_the_callers_inference_mode(inference):
         frames = torch.zeros(4, 3)  # an inference tensor under inference mode: in-place writes need it too
         modes = map_on_workers(lambda index: (frames[index].fill_(index), torch.is_inference_mode_enabled())[1], 4)
     assert modes == [inference] * 4 and frames[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0]
-
-
-def test_torch_threads_sets_the_count_inside_and_restores_it_after_an_error():
-    before = torch.get_num_threads()
-    with pytest.raises(RuntimeError, match="inside"), torch_threads(3):
-        assert torch.get_num_threads() == 3
-        raise RuntimeError("inside")
-    assert torch.get_num_threads() == before
 
 
 @pytest.fixture

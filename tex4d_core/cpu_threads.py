@@ -46,20 +46,15 @@ NUMBA_MISSING_WARNING = (
 
 
 @contextlib.contextmanager
-def torch_threads(count: int) -> Iterator[None]:
-    """Torch ops on `count` CPU threads inside the block (threads started inside it inherit that),
+def one_torch_thread() -> Iterator[None]:
+    """Torch ops on one CPU thread inside the block (threads started inside it inherit that),
     the previous count restored after it."""
     previous = torch.get_num_threads()
-    torch.set_num_threads(count)
+    torch.set_num_threads(1)
     try:
         yield
     finally:
         torch.set_num_threads(previous)
-
-
-def one_torch_thread() -> contextlib.AbstractContextManager[None]:
-    """Torch ops on one CPU thread inside the block, as torch_threads(1)."""
-    return torch_threads(1)
 
 
 def default_workers() -> int:

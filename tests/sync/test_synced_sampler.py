@@ -13,7 +13,6 @@ from tests.sampler_scenes import (
 )
 from tex4d_core.backends.analytic_prior import AnalyticPriorDenoiser
 from tex4d_core.backends.denoiser import latent_frame_count, latent_frame_keyframes
-from tex4d_core.cpu_threads import torch_threads
 from tex4d_core.errors import Tex4DInputError, Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
 from tex4d_core.sync.sampler_options import SamplerOptions, alpha_per_step
@@ -327,33 +326,3 @@ def test_noise_probes_are_foreground_entries_at_the_indices_unravel_index_gives(
     flat = sum(index * stride for index, stride in zip(probes, torch.empty(shape).stride(), strict=True))
     for got, expected in zip(probes, torch.unravel_index(flat, shape), strict=True):
         assert torch.equal(got, expected)
-
-
-class _ThreadRecordingPrior(AnalyticPriorDenoiser):
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.threads: list[int] = []
-
-    def condition(self, *args):
-        self.threads.append(torch.get_num_threads())
-        return super().condition(*args)
-
-    def predict_x0(self, *args):
-        self.threads.append(torch.get_num_threads())
-        return super().predict_x0(*args)
-
-
-def test_the_samplers_own_work_runs_on_one_torch_thread_and_the_models_calls_on_the_callers(sphere_scene):
-    views, _, sync = sphere_scene
-    prior = _ThreadRecordingPrior(latent_channels=3, spatial_compression=2)
-    steps_seen = []
-    with torch_threads(2):
-        sample_synced_latents(
-            views,
-            prior,
-            SamplerOptions(steps=3, latent_texture_size=96),
-            texture_sync=sync,
-            on_step=lambda *_: steps_seen.append(torch.get_num_threads()),
-        )
-        assert torch.get_num_threads() == 2
-    assert steps_seen == [1, 1, 1] and len(prior.threads) > 3 and set(prior.threads) == {2}  # condition, the calls

@@ -20,8 +20,6 @@ sampling the latent's. The texture sync is built on the CPU (its texel map comes
 casts) and moved there once per run. The generator is a CPU one, as ComfyUI's noise is: every device
 gets the same noise, drawn on the CPU and copied over, so a device run differs from the CPU run only
 by rounding. SyncedLatents stay on the run's device; a SyncResult, a node output, is on the CPU.
-On the CPU the sampler's own ops run on one torch thread and the model's calls on the caller's
-threads, so its own ops round alike on any number of cores.
 """
 
 from __future__ import annotations
@@ -35,7 +33,7 @@ import torch
 
 from .. import host_hooks
 from ..backends import Denoiser, latent_frame_keyframes
-from ..cpu_threads import one_torch_thread, torch_threads
+from ..cpu_threads import one_torch_thread
 from ..errors import Tex4DInputError
 from ..memory_guard import check_memory
 from ..uv import TexelLayout
@@ -192,94 +190,87 @@ def sample_synced_latents(
     previews) goes to the host unless `on_step` takes it over (ComfyUI's own sampler callback does).
     `segment` runs only some of the run's steps (a model that hands over to another: Wan 2.2's two
     experts), going on from an earlier segment's state (on any device)."""
-    # The pack's own work (set-up, renders, gathers, steps, probes) is many small and mid-sized ops: on one
-    # torch thread, whose spinning idle partners would only slow them on a busy CPU (cpu_threads); the
-    # model's calls keep the threads they were given.
-    model_threads = torch.get_num_threads()
-    with one_torch_thread():
-        check_views_fit_denoiser(views, denoiser)
-        sync = texture_sync or prepare_texture_sync(views, denoiser, options.latent_texture_size, options.x0_gather)
-        if sync.texel_map.layout.texture_size != options.latent_texture_size or sync.gather_mode != options.x0_gather:
-            raise ValueError("the prepared texture sync was built for another latent texture size or x0 gather")
-        segment = segment or Segment(range(options.steps))
-        steps = segment.steps
-        if steps.start < 0 or steps.stop > options.steps or len(steps) < 1:
-            raise ValueError(f"steps {steps} are not a part of a {options.steps}-step run")
-        device = host_hooks.torch_device() if device is None else torch.device(device)
-        operators = sync.to(device)
-        with torch_threads(model_threads):
-            conditioning = denoiser.condition(views, prompt, negative_prompt, first_frame)
-        schedule = denoiser.schedule(len(steps))  # its states are this segment's: state i is run step steps[i]
-        synced_steps, alphas = options.synced_steps, options.alphas().tolist()
-        generator = torch.Generator().manual_seed(int(options.seed))
-        keyframes = sync.texel_map.keyframe_positions
-        mask = views.latent.mask[:, keyframes]  # (V, Kl, h, w)
-        shape = (mask.shape[0], mask.shape[1], denoiser.latent_channels, mask.shape[2], mask.shape[3])
-        background = _Background(options.background, denoiser, schedule, shape, mask.to(device), generator)
+    check_views_fit_denoiser(views, denoiser)
+    sync = texture_sync or prepare_texture_sync(views, denoiser, options.latent_texture_size, options.x0_gather)
+    if sync.texel_map.layout.texture_size != options.latent_texture_size or sync.gather_mode != options.x0_gather:
+        raise ValueError("the prepared texture sync was built for another latent texture size or x0 gather")
+    segment = segment or Segment(range(options.steps))
+    steps = segment.steps
+    if steps.start < 0 or steps.stop > options.steps or len(steps) < 1:
+        raise ValueError(f"steps {steps} are not a part of a {options.steps}-step run")
+    device = host_hooks.torch_device() if device is None else torch.device(device)
+    operators = sync.to(device)
+    conditioning = denoiser.condition(views, prompt, negative_prompt, first_frame)
+    schedule = denoiser.schedule(len(steps))  # its states are this segment's: state i is run step steps[i]
+    synced_steps, alphas = options.synced_steps, options.alphas().tolist()
+    generator = torch.Generator().manual_seed(int(options.seed))
+    keyframes = sync.texel_map.keyframe_positions
+    mask = views.latent.mask[:, keyframes]  # (V, Kl, h, w)
+    shape = (mask.shape[0], mask.shape[1], denoiser.latent_channels, mask.shape[2], mask.shape[3])
+    background = _Background(options.background, denoiser, schedule, shape, mask.to(device), generator)
 
-        if segment.resume is not None:
-            resume = segment.resume
-            latents = resume.latents.to(device)
-            texture = None if resume.texture is None else resume.texture.to(device)
-            background.state = None if resume.background is None else resume.background.to(device)
-            generator.set_state(resume.generator)
+    if segment.resume is not None:
+        resume = segment.resume
+        latents = resume.latents.to(device)
+        texture = None if resume.texture is None else resume.texture.to(device)
+        background.state = None if resume.background is None else resume.background.to(device)
+        generator.set_state(resume.generator)
+    else:
+        scale = denoiser.initial_noise_scale(schedule)
+        texture = None
+        if synced_steps == 0:
+            latents = (scale * torch.randn(shape, generator=generator)).to(device)
         else:
-            scale = denoiser.initial_noise_scale(schedule)
-            texture = None
-            if synced_steps == 0:
-                latents = (scale * torch.randn(shape, generator=generator)).to(device)
+            texture = (scale * torch.randn(sync.num_rows, shape[2], generator=generator)).to(device)
+            latents = operators.render(texture, background.initial(scale))
+    probes = tuple(index.to(device) for index in _noise_probes(mask, shape, options.seed))
+    probe_latents = torch.empty(len(steps), probes[0].numel(), device=device)
+    probe_x0 = torch.empty_like(probe_latents)
+    shares = reference_shares(operators.covered, options.blend_weight)
+
+    with _step_reporting(on_step, len(steps), denoiser) as report:
+        for i, run_step in enumerate(steps):
+            host_hooks.check_interrupted()
+            levels = (*schedule.coefficients(i), *schedule.coefficients(i + 1))
+            probe_latents[i] = latents[probes]
+            x0 = _predict_views(denoiser, latents, i, conditioning, options.cfg, schedule)
+            probe_x0[i] = x0[probes]
+            if run_step < synced_steps:
+                assert texture is not None  # drawn above or carried over, as synced steps come first
+                texture = _step_texture(options, operators, shares, texture, latents, x0, alphas[run_step], levels)
+                latents = operators.render(texture, background.step(x0, i, levels))
             else:
-                texture = (scale * torch.randn(sync.num_rows, shape[2], generator=generator)).to(device)
-                latents = operators.render(texture, background.initial(scale))
-        probes = tuple(index.to(device) for index in _noise_probes(mask, shape, options.seed))
-        probe_latents = torch.empty(len(steps), probes[0].numel(), device=device)
-        probe_x0 = torch.empty_like(probe_latents)
-        shares = reference_shares(operators.covered, options.blend_weight)
+                latents = uv_step(latents, x0, *levels)
+            report(i, x0, latents)
 
-        with _step_reporting(on_step, len(steps), denoiser) as report:
-            for i, run_step in enumerate(steps):
-                host_hooks.check_interrupted()
-                levels = (*schedule.coefficients(i), *schedule.coefficients(i + 1))
-                probe_latents[i] = latents[probes]
-                with torch_threads(model_threads):
-                    x0 = _predict_views(denoiser, latents, i, conditioning, options.cfg, schedule)
-                probe_x0[i] = x0[probes]
-                if run_step < synced_steps:
-                    assert texture is not None  # drawn above or carried over, as synced steps come first
-                    texture = _step_texture(options, operators, shares, texture, latents, x0, alphas[run_step], levels)
-                    latents = operators.render(texture, background.step(x0, i, levels))
-                else:
-                    latents = uv_step(latents, x0, *levels)
-                report(i, x0, latents)
-
-        if steps[-1] < synced_steps:
-            assert texture is not None  # every step of this segment stepped the texture
-            final_rows = texture
-        else:
-            final_rows = operators.aggregate(latents, alphas[steps[-1]])
-        statistics = SyncStatistics(
-            overlap=sync.texel_map.overlap(),
-            coverage=sync.coverage(),
-            rows_read_by_several_views=sync.rows_read_by_several_views(),
-            shared_pixel_fraction=sync.shared_pixel_fraction(),
-            fed_noise=_relative_variances(probe_latents.cpu(), probe_x0.cpu(), schedule),
-            x0_drift=_relative_variances(
-                0, (probe_x0 - latents[probes] / schedule.coefficients(len(steps))[0]).cpu(), schedule
-            ),
-        )
-        return SyncedLatents(
-            state=SamplerState(
-                latents, texture if steps[-1] < synced_steps else None, background.state, generator.get_state()
-            ),
-            segment_end=steps.stop,
-            latents=latents.contiguous(),
-            textures=operators.to_dense(final_rows, combine_reference(final_rows, operators.first_rows)),
-            layout=sync.layout,
-            latent_keyframes=keyframes,
-            texture_sync=sync,
-            options=options,
-            statistics=statistics,
-        )
+    if steps[-1] < synced_steps:
+        assert texture is not None  # every step of this segment stepped the texture
+        final_rows = texture
+    else:
+        final_rows = operators.aggregate(latents, alphas[steps[-1]])
+    statistics = SyncStatistics(
+        overlap=sync.texel_map.overlap(),
+        coverage=sync.coverage(),
+        rows_read_by_several_views=sync.rows_read_by_several_views(),
+        shared_pixel_fraction=sync.shared_pixel_fraction(),
+        fed_noise=_relative_variances(probe_latents.cpu(), probe_x0.cpu(), schedule),
+        x0_drift=_relative_variances(
+            0, (probe_x0 - latents[probes] / schedule.coefficients(len(steps))[0]).cpu(), schedule
+        ),
+    )
+    return SyncedLatents(
+        state=SamplerState(
+            latents, texture if steps[-1] < synced_steps else None, background.state, generator.get_state()
+        ),
+        segment_end=steps.stop,
+        latents=latents.contiguous(),
+        textures=operators.to_dense(final_rows, combine_reference(final_rows, operators.first_rows)),
+        layout=sync.layout,
+        latent_keyframes=keyframes,
+        texture_sync=sync,
+        options=options,
+        statistics=statistics,
+    )
 
 
 @contextlib.contextmanager
