@@ -21,6 +21,8 @@ VIDEO_CRF = 18  # visually lossless for previews
 # (medium) for files the same to ~18% larger: a preview is written on every run and its size hardly matters.
 VIDEO_PRESET = "veryfast"
 WEBP_QUALITY = 70  # lossy: a preview on a node, small enough to load at once
+# libwebp's effort: 36 preview frames took 135 ms at 1 against 337 ms at 4 (the default), 13% larger
+WEBP_METHOD = 1
 
 
 def even_size(frame: torch.Tensor) -> torch.Tensor:
@@ -81,7 +83,7 @@ def write_animated_webp(path: Path, frames: torch.Tensor, fps: float) -> None:
         duration=max(1, round(1000.0 / float(fps))),
         loop=0,
         quality=WEBP_QUALITY,
-        method=4,
+        method=WEBP_METHOD,
     )
 
 
