@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from tex4d_core.export import png_encoder
 from tex4d_core.export.png_encoder import encode_png
 
 
@@ -34,6 +35,7 @@ def test_level_0_stores_and_levels_2_to_9_get_smaller():
 def test_level_1_runs_zlibs_run_length_strategy(monkeypatch):
     strategies = []
     compressobj = zlib.compressobj
+    monkeypatch.setattr(png_encoder, "run_length_zlib", zlib)  # Python's own, whose calls are recorded
     monkeypatch.setattr(zlib, "compressobj", lambda *args: strategies.append(args[4]) or compressobj(*args))
     for level in (1, 2):
         encode_png(_pixels(), compress_level=level)
@@ -48,3 +50,11 @@ def test_text_entries_are_readable_latin1_or_not():
 def test_refuses_what_is_not_rgb_bytes():
     with pytest.raises(ValueError, match="uint8"):
         encode_png(np.zeros((4, 4, 3), dtype=np.float32))
+
+
+def test_level_1_writes_the_same_file_with_zlib_ng_as_with_pythons_zlib(monkeypatch):
+    assert png_encoder.run_length_zlib.__name__ == "zlib_ng.zlib_ng"  # installed by the project's requirements
+    pixels = np.concatenate([_pixels(), np.zeros((40, 53, 3), np.uint8)])  # long runs too
+    with_zlib_ng = encode_png(pixels, compress_level=1)
+    monkeypatch.setattr(png_encoder, "run_length_zlib", zlib)
+    assert encode_png(pixels, compress_level=1) == with_zlib_ng

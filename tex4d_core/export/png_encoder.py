@@ -8,6 +8,10 @@ Level 1 uses zlib's run-length strategy (Z_RLE: matches of the previous byte onl
 the Up filter finds what level 1's hash search finds and more, a little faster: 1536^2 textures,
 Tex4D's own 1.25 MB instead of 1.35 MB, CesiumMan's 0.72 MB instead of 0.89 MB (smaller than level
 9's 0.76 MB there). Levels 2-9 are zlib's with its default strategy.
+
+Level 1's run-length deflate is zlib-ng's where it is installed: the same bytes as zlib's in every
+file we compared, 1.7-2x faster (a 1536^2 texture with fine detail: 42 ms against 72 ms). The other
+levels, and level 1 without zlib-ng, are Python's own zlib.
 """
 
 from __future__ import annotations
@@ -16,6 +20,11 @@ import struct
 import zlib
 
 import numpy as np
+
+try:
+    from zlib_ng import zlib_ng as run_length_zlib
+except ImportError:  # an optional speed-up: the same bytes from Python's own zlib
+    run_length_zlib = zlib
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _FILTER_UP = 2
@@ -40,8 +49,9 @@ def encode_png(pixels: np.ndarray, text: dict[str, str] | None = None, compress_
 
 
 def _deflate(data: memoryview, level: int) -> bytes:
-    strategy = zlib.Z_RLE if level == 1 else zlib.Z_DEFAULT_STRATEGY
-    compressor = zlib.compressobj(level, zlib.DEFLATED, zlib.MAX_WBITS, zlib.DEF_MEM_LEVEL, strategy)
+    module = run_length_zlib if level == 1 else zlib
+    strategy = module.Z_RLE if level == 1 else module.Z_DEFAULT_STRATEGY
+    compressor = module.compressobj(level, module.DEFLATED, module.MAX_WBITS, module.DEF_MEM_LEVEL, strategy)
     return compressor.compress(data) + compressor.flush()
 
 
