@@ -1,10 +1,12 @@
 """Worker threads: results in order, progress and interruption on the calling thread, one torch thread each;
 kernel modules load where numba does, and without it are None after one warning per process."""
 
+import subprocess
 import sys
 import threading
 import time
 import warnings
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,6 +15,8 @@ from tex4d_core import cpu_threads
 from tex4d_core.cpu_threads import map_on_workers, one_torch_thread
 from tex4d_core.errors import Tex4DInterrupted
 from tex4d_core.host_hooks import LibraryHost, use_host
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_results_come_in_order_and_progress_counts_them_on_the_calling_thread():
@@ -97,3 +101,26 @@ def test_without_numba_every_kernel_is_none_after_one_warning(fresh_numba_check,
         assert cpu_threads.kernel_module("views.depth_image_kernel") is None
         assert cpu_threads.kernel_module("uv.layout_kernel") is None
     assert len(caught) == 1 and "pip install numba" in str(caught[0].message)
+
+
+def test_kernels_load_from_the_cache_under_whatever_name_the_pack_is_imported(tmp_path):
+    """ComfyUI imports the pack under its folder's path, the command line as tex4d_core: a kernel
+    cached under one name must not be loaded under the other (numba's entries name their module,
+    which the other process cannot import)."""
+    as_tex4d_core = f"import sys; sys.path.insert(0, {str(REPO_ROOT)!r}); import tex4d_core.views.raster_kernel"
+    as_another_name = (  # as ComfyUI does, under a name that is not importable elsewhere
+        "import importlib, importlib.util, sys\n"
+        f"core = {str(REPO_ROOT / 'tex4d_core')!r}\n"
+        "spec = importlib.util.spec_from_file_location('/custom_nodes/pack', core + '/__init__.py', "
+        "submodule_search_locations=[core])\n"
+        "sys.modules[spec.name] = importlib.util.module_from_spec(spec)\n"
+        "spec.loader.exec_module(sys.modules[spec.name])\n"
+        "importlib.import_module(spec.name + '.views.raster_kernel')\n"
+    )
+    environment = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+    for script in (as_tex4d_core, as_another_name, as_tex4d_core):  # each finds the other's entries
+        run = subprocess.run(
+            [sys.executable, "-c", script], cwd=tmp_path, env=environment, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert len(list((tmp_path / "cache").glob("kernels-*"))) == 2

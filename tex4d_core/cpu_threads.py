@@ -12,21 +12,22 @@ releases the GIL (torch, numpy, zlib and Pillow's encoders do) runs on map_on_wo
 Kernel modules are loaded where they run (kernel_module). numba failing to import (missing, or built
 for another numpy) is the only failure that falls back: each stage with compiled loops runs its torch
 (or open3d) form instead, after one warning per process; an error in a kernel module is a bug and is
-raised. Kernels are cached on disk where numba finds a writable place (beside their source in
-__pycache__, else NUMBA_CACHE_DIR or the user's cache folder); where it finds none, they are compiled
-once per process instead.
+raised. Kernels are cached on disk in a folder for the name the pack is imported under
+(kernel_cache_folder); where none is writable, they are compiled once per process instead.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import importlib
 import os
 import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
 from types import ModuleType
 from typing import TypeVar
 
@@ -121,11 +122,44 @@ def _numba_loads() -> bool:
 
 def compiled(signature: str, function, parallel: bool = False):
     """function compiled now by numba for `signature` (for kernel modules, which numba has loaded),
-    cached on disk when numba has somewhere writable to cache it, else compiled in every process."""
+    cached on disk in kernel_cache_folder() when there is one, else compiled in every process."""
     import numba
 
     options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
+    folder = kernel_cache_folder()
+    if folder is None:
+        return numba.njit(signature, **options)(function)
+    # numba picks a function's cache folder when caching is switched on, from this setting (the
+    # NUMBA_CACHE_DIR of its environment), so it is set for this call alone
+    own_setting = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(folder)
     try:
         return numba.njit(signature, cache=True, **options)(function)
-    except RuntimeError:  # numba's "cannot cache function ...: no locator available"
+    except RuntimeError:  # numba's "cannot cache function ...: no locator available" (no source file)
         return numba.njit(signature, **options)(function)
+    finally:
+        numba.config.CACHE_DIR = own_setting
+
+
+@functools.cache
+def kernel_cache_folder() -> Path | None:
+    """A writable folder for the compiled kernels of the pack as this process imports it, or None.
+
+    numba's cache entries name the module they were compiled in, and loading one into a module of
+    another name fails: ComfyUI imports the pack under its folder's path, the command line and the
+    tests as tex4d_core, so each name gets a folder of its own (under NUMBA_CACHE_DIR where that is
+    set, else beside the package in __pycache__, else in the user's cache folder)."""
+    name = hashlib.sha256(__package__.encode()).hexdigest()[:16]
+    bases = [os.environ.get("NUMBA_CACHE_DIR"), Path(__file__).parent / "__pycache__"]
+    bases.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tex4d")
+    for base in bases:
+        if not base:
+            continue
+        folder = Path(base) / f"kernels-{name}"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(folder, os.W_OK):
+            return folder
+    return None

@@ -16,10 +16,8 @@ One view after another, without the GIL: callers run views (or frames) on thread
 own z-buffer (its views' spans of the outputs). One compiled kernel, not a parallel variant beside
 a serial one: numba caches both under one key (the function), and its parallel loops are not safe
 to call from several threads under every threading layer. Imported only where views are rendered
-(numba is slow to load and may be missing). The kernel is compiled on first import (1.8 s CPU here) and cached on
-disk where numba finds a writable place (the package's __pycache__, else NUMBA_CACHE_DIR or the
-user's cache folder; loading it then takes 0.4 s CPU); where it finds none, it is compiled once per
-process instead.
+(numba is slow to load and may be missing). The kernel is compiled on first import (1.8 s CPU here)
+and cached as cpu_threads.compiled says (loading it then takes 0.4 s CPU).
 """
 
 from __future__ import annotations
