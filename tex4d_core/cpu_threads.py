@@ -124,21 +124,23 @@ def compiled(signature: str, function, parallel: bool = False):
     """function compiled now by numba for `signature` (for kernel modules, which numba has loaded),
     cached on disk in kernel_cache_folder() when there is one, else compiled in every process."""
     import numba
+    from numba.core import config
 
     options = {"parallel": parallel, "nogil": True, "error_model": "numpy"}
     folder = kernel_cache_folder()
     if folder is None:
         return numba.njit(signature, **options)(function)
-    # numba picks a function's cache folder when caching is switched on, from this setting (the
-    # NUMBA_CACHE_DIR of its environment), so it is set for this call alone
-    own_setting = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(folder)
+    # numba picks a function's cache folder when caching is switched on, from its CACHE_DIR setting
+    # (NUMBA_CACHE_DIR, read into its config module at run time), so it is set for this call alone
+    settings = config.__dict__
+    own_setting = settings["CACHE_DIR"]
+    settings["CACHE_DIR"] = str(folder)
     try:
         return numba.njit(signature, cache=True, **options)(function)
     except RuntimeError:  # numba's "cannot cache function ...: no locator available" (no source file)
         return numba.njit(signature, **options)(function)
     finally:
-        numba.config.CACHE_DIR = own_setting
+        settings["CACHE_DIR"] = own_setting
 
 
 @functools.cache
@@ -149,7 +151,7 @@ def kernel_cache_folder() -> Path | None:
     another name fails: ComfyUI imports the pack under its folder's path, the command line and the
     tests as tex4d_core, so each name gets a folder of its own (under NUMBA_CACHE_DIR where that is
     set, else beside the package in __pycache__, else in the user's cache folder)."""
-    name = hashlib.sha256(__package__.encode()).hexdigest()[:16]
+    name = hashlib.sha256(str(__package__).encode()).hexdigest()[:16]
     bases = [os.environ.get("NUMBA_CACHE_DIR"), Path(__file__).parent / "__pycache__"]
     bases.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tex4d")
     for base in bases:
