@@ -3,7 +3,8 @@
 Each worker makes its frame (e.g. interpolates a texture) a block of rows at a time, converting
 each block to 8 bits while it is in cache, then filters, compresses and writes it: torch, numpy and
 zlib release the GIL, so frames are made and encoded in parallel, and only a frame's 8-bit pixels
-exist while its worker handles it, so memory stays a few frames' worth however long the sequence. Progress and interruption stay on the calling thread.
+exist while its worker handles it, so memory stays a few frames' worth however long the sequence.
+Progress and interruption stay on the calling thread.
 """
 
 from __future__ import annotations
