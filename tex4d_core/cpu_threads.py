@@ -40,8 +40,8 @@ QUEUED_PER_WORKER = 2  # items submitted ahead of the first unfinished one, per 
 # numba tries TBB first and says so where an old TBB is installed; it then runs on OpenMP.
 TBB_WARNING = "The TBB threading layer requires"
 NUMBA_MISSING_WARNING = (
-    "Tex4D: numba is not available ({error}); the bake, G-buffers, depth images and UV layouts run on "
-    "their slower torch and open3d paths on the CPU. Install it into the Python that runs the pack for "
+    "Tex4D: numba is not available ({error}); the bake, G-buffers, depth images, UV layouts and occlusion "
+    "rays run on their slower torch and open3d paths on the CPU. Install it into the Python that runs the pack for "
     "the fast ones: pip install numba"
 )
 

@@ -17,8 +17,8 @@ Two implementations of one computation, sharing view_taps' constants and formula
 - on the CPU, compiled loops (sync.gather_kernel, numba): one pass over the texels, no temporaries
   per pair; without numba the torch path runs instead, with a warning;
 - on any other torch device (host_hooks.torch_device()), the torch path, in batches of texels, with
-  the views and the layout on the device. Rays are cast on the CPU by open3d either way: only the
-  suspect pairs' points travel there and back.
+  the views and the layout on the device. Rays are cast on the CPU either way (views.FrameOcclusion):
+  only the suspect pairs' points travel there and back.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import torch
 from .. import host_hooks
 from ..cpu_threads import kernel_module, one_torch_thread
 from ..uv import TexelLayout
-from ..views import CameraRig, raycasting_scene
+from ..views import CameraRig, FrameOcclusion
 from .view_taps import (
     NEGLIGIBLE_VIEW_WEIGHT,
     bilinear_taps,
@@ -208,19 +208,17 @@ class KeyframeGather:
 
 
 class _OcclusionRays:
-    """The occlusion rays of one keyframe, cast on the CPU; its scene is built when the first is cast."""
+    """The occlusion rays of one keyframe, counted."""
 
     def __init__(self, rig: CameraRig, vertices: torch.Tensor, faces: torch.Tensor, occlusion: float):
-        self.rig, self.vertices, self.faces, self.occlusion = rig, vertices, faces, occlusion
-        self.scene = None
+        self.rig, self.occlusion = rig, occlusion
+        self.test = FrameOcclusion(rig, vertices, faces)
         self.cast = 0
 
     def blocked(self, points: torch.Tensor, view: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
         """(P,) bool on the CPU: the ray from view[i]'s camera to points[i] meets the mesh before it."""
-        if self.scene is None:
-            self.scene = raycasting_scene(self.vertices, self.faces)
         self.cast += int(points.shape[0])
-        return ray_occluded(self.rig, self.scene, points.cpu(), view.cpu(), depth.cpu(), self.occlusion)
+        return ray_occluded(self.rig, self.test, points.cpu(), view.cpu(), depth.cpu(), self.occlusion)
 
 
 def _contiguous(tensor: torch.Tensor) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Copies of the sampler's frozen dataclasses with their tensors on another device.
 
-The operators of a run are built on the CPU (the texel maps come from open3d's ray casts) and go
+The operators of a run are built on the CPU (the texel maps come from CPU ray casts) and go
 to the run's device once per run; a finished result comes back to the CPU, where node outputs
 live (ComfyUI caches them, and a cached output should hold no device memory).
 """

@@ -16,7 +16,7 @@ Everything random comes from one generator seeded with options.seed.
 
 Device: a run's per-step work (render, model call, aggregate, blend, step, the probes of the
 statistics) runs on one torch device: the host's (host_hooks.torch_device()), or inside ComfyUI's
-sampling the latent's. The texture sync is built on the CPU (its texel map comes from open3d's ray
+sampling the latent's. The texture sync is built on the CPU (its texel map comes from CPU ray
 casts) and moved there once per run. The generator is a CPU one, as ComfyUI's noise is: every device
 gets the same noise, drawn on the CPU and copied over, so a device run differs from the CPU run only
 by rounding. SyncedLatents stay on the run's device; a SyncResult, a node output, is on the CPU.

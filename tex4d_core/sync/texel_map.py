@@ -17,13 +17,12 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
 
 import torch
 
 from .. import host_hooks
 from ..uv import TexelLayout, nearest_texel_of_uv
-from ..views import CameraRig, GBuffer, Views, raycasting_scene
+from ..views import CameraRig, FrameOcclusion, GBuffer, Views
 from .view_taps import (
     bilinear_taps,
     in_view,
@@ -32,9 +31,6 @@ from .view_taps import (
     ray_occluded,
     tap_depth_tolerance,
 )
-
-if TYPE_CHECKING:
-    import open3d as o3d  # imported where used at run time: it is slow to load
 
 # Texels per batch in the visibility test: its (n, V) temporaries stay a few MB each.
 TEXELS_PER_BATCH = 65_536
@@ -361,7 +357,7 @@ def _visible_pairs(
     keyframe: int,
 ) -> tuple[torch.Tensor, ...]:
     """(keyframe, texel, view, taps, tap weights, cosine) of one keyframe's pairs among `texels`,
-    sorted by (texel, view): texels facing the view, inside its image, not occluded (an open3d ray
+    sorted by (texel, view): texels facing the view, inside its image, not occluded (the ray
     from the camera towards the texel's surface point meets nothing before it), with at least
     one bilinear tap on the texel's own surface. mask/depth_image are this keyframe's (V, H, W).
 
@@ -370,7 +366,7 @@ def _visible_pairs(
     frame = _KeyframeSurface(
         vertices=vertices,
         vertex_normals=layout.welded_vertex_normals(vertices),
-        scene=raycasting_scene(vertices, layout.faces),
+        occlusion=FrameOcclusion(rig, vertices, layout.faces),
         occlusion_tolerance=occlusion_tolerance(vertices),
         # Background at infinite depth fails the tap depth test: one gather instead of mask and depth.
         surface_depth=torch.where(mask, depth_image, torch.inf).reshape(-1),
@@ -387,7 +383,7 @@ class _KeyframeSurface:
 
     vertices: torch.Tensor  # (N, 3) float32
     vertex_normals: torch.Tensor  # (N, 3) layout.welded_vertex_normals(vertices)
-    scene: o3d.t.geometry.RaycastingScene  # of the mesh at this keyframe
+    occlusion: FrameOcclusion  # of the mesh at this keyframe
     occlusion_tolerance: float
     surface_depth: torch.Tensor  # (V*H*W,) camera depth of the foreground pixels, inf on the background
     size: int  # H = W
@@ -427,7 +423,7 @@ def _visible_pairs_of_batch(
     ray_view = view.index_select(0, tapped)
     occluded = ray_occluded(
         rig,
-        frame.scene,
+        frame.occlusion,
         points.index_select(0, row),
         ray_view,
         depth.index_select(0, tapped),

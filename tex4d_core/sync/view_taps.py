@@ -5,14 +5,9 @@ Shared by the texel maps (sampler) and the bake's gather, so both test a texel's
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 
-from ..views import CameraRig
-
-if TYPE_CHECKING:
-    import open3d as o3d  # imported where used at run time: it is slow to load
+from ..views import CameraRig, FrameOcclusion
 
 # A texel is hidden when the ray from the camera meets the mesh more than this fraction of the
 # mesh's bounding-box diagonal before the texel's surface point.
@@ -138,16 +133,14 @@ def pixel_footprint(rig: CameraRig, depth: torch.Tensor, size: int) -> torch.Ten
 
 def ray_occluded(
     rig: CameraRig,
-    scene: o3d.t.geometry.RaycastingScene,
+    occlusion: FrameOcclusion,
     points: torch.Tensor,
     view: torch.Tensor,
     depth: torch.Tensor,
     tolerance: float,
 ) -> torch.Tensor:
     """(P,) bool: the ray from view `view`'s camera to each of the (P, 3) points (at camera depth
-    `depth`) meets the scene before it. The ray stops short of the point by `tolerance`."""
-    import open3d as o3d
-
+    `depth`) meets the frame's mesh before it. The ray stops short of the point by `tolerance`."""
     if rig.projection == "perspective":
         origin = rig.positions().index_select(0, view)
     else:
@@ -155,5 +148,4 @@ def ray_occluded(
     reach = points - origin
     distance = reach.norm(dim=-1, keepdim=True)
     shortened = reach * ((distance - tolerance).clamp_min(0) / distance.clamp_min(1e-12))
-    rays = o3d.core.Tensor.from_numpy(torch.cat([origin, shortened], -1).contiguous().numpy())
-    return torch.from_numpy(scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(bool))
+    return occlusion.segments_blocked(origin, shortened, view)

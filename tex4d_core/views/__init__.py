@@ -11,11 +11,13 @@ from .cameras import CameraRig, framed_rig
 from .depth_image import depth_images
 from .gbuffer import SurfaceCaster, SurfaceHits, estimate_gbuffer_bytes, raycasting_scene, render_gbuffers
 from .keyframes import keyframe_indices
+from .occlusion import FrameOcclusion
 from .render_views import render_views
 from .rendered_views import GBuffer, Views
 
 __all__ = [
     "CameraRig",
+    "FrameOcclusion",
     "GBuffer",
     "PAPER_PRESET",
     "PAPER_RIG",

@@ -1,0 +1,57 @@
+"""Whether segments from a rig's cameras meet one frame of a mesh: the occlusion test behind the
+texel maps' and the bake's rays.
+
+On the CPU's compiled loops (views.occlusion_kernel) where numba loads; else through an open3d
+RaycastingScene of the frame, built at the first test. The two agree but for segments that graze a
+triangle's edge or end on it, where float32 (open3d) and float64 (the kernel) round differently: a
+few in 10^5 (tests/views/test_occlusion.py). The kernel spares a process open3d's import (0.5 s)
+where nothing else needs it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..cpu_threads import kernel_module
+from .cameras import CameraRig
+
+
+class FrameOcclusion:
+    """The occlusion test of one frame (vertices (N, 3), faces (M, 3)) seen from `rig`'s cameras."""
+
+    def __init__(self, rig: CameraRig, vertices: torch.Tensor, faces: torch.Tensor, use_kernel: bool = True):
+        self.rig = rig
+        self.vertices = vertices.detach().cpu().float()
+        self.faces = faces.detach().cpu()
+        self.kernel = kernel_module("views.occlusion_kernel") if use_kernel else None
+        self.scene = None
+
+    def segments_blocked(self, origins: torch.Tensor, reaches: torch.Tensor, views: torch.Tensor) -> torch.Tensor:
+        """(P,) bool on the CPU: the segment origins[i] .. origins[i] + reaches[i] (P, 3) meets the
+        mesh. Segment i must lie on a line through view views[i]'s camera centre (perspective) or
+        along its forward axis (orthographic), as the rays from a camera to points do."""
+        origins, reaches, views = origins.cpu(), reaches.cpu(), views.cpu()
+        if self.kernel is not None:
+            blocked = self.kernel.segments_blocked(
+                self.vertices.numpy(),
+                self.faces.numpy(),
+                self.rig.rotations().numpy(),
+                self.rig.positions().numpy(),
+                self.rig.projection == "perspective",
+                origins.numpy(),
+                reaches.numpy(),
+                views.numpy(),
+            )
+            return torch.from_numpy(blocked)
+        return self._open3d_blocked(origins, reaches)
+
+    def _open3d_blocked(self, origins: torch.Tensor, reaches: torch.Tensor) -> torch.Tensor:
+        import open3d as o3d
+
+        from .gbuffer import raycasting_scene
+
+        if self.scene is None:
+            self.scene = raycasting_scene(self.vertices, self.faces)
+        rays = o3d.core.Tensor.from_numpy(torch.cat([origins, reaches], -1).float().contiguous().numpy())
+        return torch.from_numpy(self.scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(np.bool_))
