@@ -89,6 +89,18 @@ def test_nearest_chart_texels_needs_a_chart():
         nearest_chart_texels(torch.zeros(4, 4, dtype=torch.bool))
 
 
+@pytest.mark.parametrize("density", [0.002, 0.05, 0.5])
+def test_the_compiled_nearest_chart_texels_are_scipys_even_on_ties(density, monkeypatch):
+    """The compiled feature transform (texture.fill_kernel) against scipy's, on charts of scattered
+    texels and blocks, where many texels have several equally near chart texels."""
+    generator = torch.Generator().manual_seed(int(density * 1000))
+    chart = torch.rand(83, 120, generator=generator) < density
+    chart[10:20:3, 30:90:7] = True  # a lattice: ties at the midpoints
+    compiled = nearest_chart_texels(chart)
+    monkeypatch.setattr(texture_fill, "_fill_kernels", lambda: None)
+    assert torch.equal(compiled, nearest_chart_texels(chart))
+
+
 def test_fill_texture_fills_charts_then_gutters():
     size = 24
     chart = torch.zeros(size, size, dtype=torch.bool)

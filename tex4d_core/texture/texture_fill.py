@@ -137,9 +137,8 @@ def _first_level_colour(image: torch.Tensor, divisor: torch.Tensor) -> torch.Ten
     kernels = _fill_kernels() if _kernel_can_read((image, divisor)) else None
     if kernels is None:
         return _first_level_sums(image).permute(2, 0, 1).contiguous()[None] / divisor
-    first_level, _ = kernels
     colour = torch.empty(1, image.shape[-1], *divisor.shape[-2:])
-    first_level(image.numpy(), divisor[0, 0].numpy(), colour[0].numpy())
+    kernels.first_level(image.numpy(), divisor[0, 0].numpy(), colour[0].numpy())
     return colour
 
 
@@ -193,10 +192,16 @@ def _upsample(coarse: torch.Tensor, size: torch.Size) -> torch.Tensor:
 
 def nearest_chart_texels(chart: torch.Tensor) -> torch.Tensor:
     """(S, S) bool chart mask -> (S*S,) int64 flat index of the nearest chart texel of every texel
-    (a chart texel is its own nearest)."""
-    chart_np = chart.detach().cpu().numpy().astype(bool)
+    (a chart texel is its own nearest; of equidistant ones, the one scipy's exact Euclidean
+    distance transform picks, which the compiled form reproduces)."""
+    chart_np = np.ascontiguousarray(chart.detach().cpu().numpy(), dtype=bool)
     if not chart_np.any():
         raise ValueError("the texture has no chart texels to dilate from")
+    kernels = _fill_kernels()
+    if kernels is not None:
+        flat = np.empty(chart_np.size, np.int64)
+        kernels.nearest_chart_texels(chart_np, flat)
+        return torch.from_numpy(flat).to(chart.device)
     from scipy import ndimage
 
     # scipy is untyped here: the return type pyright infers includes None (when out arrays are passed)
@@ -237,8 +242,7 @@ def fill_texture_in_place(image: torch.Tensor, plan: FillPlan) -> None:
     if kernels is None:
         flat.index_copy_(0, plan.gutters, flat.index_select(0, plan.gutter_sources))
     else:
-        _, copy_rows = kernels
-        copy_rows(flat.numpy(), plan.gutters.numpy(), plan.gutter_sources.numpy())
+        kernels.copy_rows(flat.numpy(), plan.gutters.numpy(), plan.gutter_sources.numpy())
 
 
 def fill_texture(image: torch.Tensor, plan: FillPlan) -> torch.Tensor:
@@ -258,7 +262,6 @@ def _kernel_can_read(floats: tuple[torch.Tensor, ...], indices: tuple[torch.Tens
 
 
 def _fill_kernels():
-    """texture.fill_kernel's (first_level, copy_rows), or None where numba cannot be loaded (the torch
-    forms then run)."""
-    module = kernel_module("texture.fill_kernel")
-    return None if module is None else (module.first_level, module.copy_rows)
+    """The texture.fill_kernel module, or None where numba cannot be loaded (the torch and scipy forms
+    then run)."""
+    return kernel_module("texture.fill_kernel")
