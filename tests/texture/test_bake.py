@@ -17,6 +17,7 @@ from tex4d_core.texture.bake import (
     borrow_from_nearest_keyframes,
     nearest_seen_keyframe,
     progress_preview,
+    write_keyframe,
 )
 from tex4d_core.uv.uv_raster import rasterize_uv_layout
 from tex4d_core.views import Views
@@ -305,3 +306,28 @@ def test_the_bake_gives_the_same_textures_on_the_hosts_device(device):
         textures, coverage = bake_keyframe_textures(views, images.to(device), 64)
     assert textures.device.type == "cpu" and torch.equal(coverage, expected_coverage)
     torch.testing.assert_close(textures, expected, rtol=0, atol=1e-4)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_the_compiled_keyframe_write_equals_the_torch_one(dtype, monkeypatch):
+    """A keyframe's values clamped into its texture, its coverage and seen mask: the compiled pass
+    (texture.bake_kernel, float32 outputs only) gives the torch form's to the bit."""
+    generator = torch.Generator().manual_seed(3)
+    texels = torch.randperm(40 * 40, generator=generator)[:900].sort().values
+    values = torch.rand(900, 3, generator=generator) * 1.4 - 0.2  # some outside 0..1
+    weight = torch.rand(900, generator=generator) - 0.3  # some unseen
+
+    def written():
+        texture, coverage = torch.zeros(40 * 40, 3, dtype=dtype), torch.zeros(40 * 40, dtype=dtype)
+        seen = torch.zeros(900, dtype=torch.bool)
+        write_keyframe(values, weight, texels, texture, coverage, seen)
+        return texture, coverage, seen
+
+    compiled = written()
+    monkeypatch.setattr(bake, "_bake_kernel", lambda: None)
+    in_torch = written()
+    assert torch.equal(compiled[2], weight > 0)
+    assert int((compiled[1] == COVERAGE_SEEN).sum()) == int((weight > 0).sum())
+    assert float(compiled[0].min()) == 0.0 and float(compiled[0].max()) <= 1.0
+    for ours, theirs in zip(compiled, in_torch):
+        assert torch.equal(ours, theirs)

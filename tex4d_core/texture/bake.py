@@ -26,9 +26,11 @@ keyframe needs are kept.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import kernel_module
 from ..errors import Tex4DInputError
 from ..memory_guard import check_memory
 from ..sync import KeyframeGather
@@ -111,10 +113,8 @@ def bake_keyframe_textures(
                 alpha,
                 out=gathered,
             )
-            seen[k] = weight > 0
             # Unseen texels have value 0, which they hold already.
-            textures[k].index_copy_(0, texels, values.clamp_(0.0, 1.0).to(dtype))
-            coverage[k].index_copy_(0, texels, torch.where(seen[k], COVERAGE_SEEN, COVERAGE_FILLED).to(dtype))
+            write_keyframe(values, weight, texels, textures[k], coverage[k], seen[k])
             progress.update(k + 1)
 
         borrow_from_nearest_keyframes(textures, coverage, seen, views.keyframes, texels)
@@ -134,6 +134,42 @@ def bake_keyframe_textures(
                 texture.copy_(filled)
             progress.update(num_keyframes + k + 1, progress_preview(textures[k], coverage[k], size))
     return textures.reshape(num_keyframes, size, size, 3), coverage.reshape(num_keyframes, size, size)
+
+
+def write_keyframe(
+    values: torch.Tensor,
+    weight: torch.Tensor,
+    texels: torch.Tensor,
+    texture: torch.Tensor,
+    coverage: torch.Tensor,
+    seen: torch.Tensor,
+) -> None:
+    """One keyframe's gather, values (T, 3) and weight (T,) of the chart texels at flat indices
+    `texels`, into its flat texture (S*S, 3) (values clamped to 0..1), coverage (S*S,) and seen mask
+    (T,) (weight > 0)."""
+    arrays = (values, weight, texels, texture, coverage, seen)
+    readable = all(tensor.device.type == "cpu" and tensor.is_contiguous() for tensor in arrays)
+    kernel = _bake_kernel() if readable and texture.dtype == coverage.dtype == values.dtype == torch.float32 else None
+    if kernel is None:
+        seen.copy_(weight > 0)
+        texture.index_copy_(0, texels, values.clamp(0.0, 1.0).to(texture.dtype))
+        coverage.index_copy_(0, texels, torch.where(seen, COVERAGE_SEEN, COVERAGE_FILLED).to(coverage.dtype))
+        return
+    kernel.write_keyframe(
+        values.numpy(),
+        weight.numpy(),
+        texels.numpy(),
+        np.float32(COVERAGE_SEEN),
+        np.float32(COVERAGE_FILLED),
+        texture.numpy(),
+        coverage.numpy(),
+        seen.numpy(),
+    )
+
+
+def _bake_kernel():
+    """The texture.bake_kernel module, or None where numba cannot be loaded."""
+    return kernel_module("texture.bake_kernel")
 
 
 def borrow_from_nearest_keyframes(
