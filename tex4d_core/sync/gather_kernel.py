@@ -4,8 +4,10 @@ The same computation as the torch path of sync.depth_tested_gather, pair by pair
 its (pairs, ...) temporaries: one parallel pass over the texels interpolates each texel's surface
 point and normal, projects it into every view, tests its four bilinear taps against the G-buffer's
 depth and accumulates the cos^alpha-weighted samples of the pairs that no tap shows an occluder
-for. The few pairs whose taps do (suspects) are listed for the occlusion ray, and those that the
-ray finds unblocked are added afterwards.
+for; it also clears the texel's sums first and divides those of texels without suspects (no
+separate passes over the texels). The few pairs whose taps do (suspects) are listed for the
+occlusion ray, those that the ray finds unblocked are added afterwards, and only then are their
+texels divided.
 
 Imported only where the CPU path runs (numba is slow to load and may be missing); compiled and
 cached as cpu_threads.compiled says.
@@ -169,6 +171,23 @@ def _projected(point, normal, view, cameras, parameters, size):
 
 
 @_inlined
+def _any_suspect(suspect, texel):
+    """Whether a bit of suspect[texel] is set (without an array view: its reference counting costs)."""
+    for byte in range(suspect.shape[1]):
+        if suspect[texel, byte]:
+            return True
+    return False
+
+
+@_inlined
+def _normalise(texel, values, weight):
+    """values[texel] /= weight[texel] where weight[texel] > 0."""
+    if weight[texel] > 0:
+        for channel in range(values.shape[1]):
+            values[texel, channel] /= weight[texel]
+
+
+@_inlined
 def _add_pair(
     texel,
     view,
@@ -253,9 +272,16 @@ def _gather_unsuspected(
     weight,
     suspect,
 ):
-    """Every texel against every view: adds the seen pairs that no tap shows an occluder for to
-    values (T, C) and weight (T,) and sets bit view % 8 of suspect[texel, view // 8] for the others."""
+    """Every texel against every view: sets values (T, C) and weight (T,) to the sums over the seen
+    pairs that no tap shows an occluder for and bit view % 8 of suspect[texel, view // 8] for the
+    others; a texel left with no suspect has its final value: it is divided by its weight here
+    (_normalise), the others after their suspects' rays."""
     for texel in numba.prange(corners.shape[0]):
+        for channel in range(values.shape[1]):
+            values[texel, channel] = _ZERO
+        weight[texel] = _ZERO
+        for byte in range(suspect.shape[1]):
+            suspect[texel, byte] = 0
         point = _interpolated(texel, corners, barycentrics, vertices)
         normal = _unit_normal(texel, corners, barycentrics, vertices, vertex_normals)
         for view in range(cameras.shape[0]):
@@ -278,12 +304,14 @@ def _gather_unsuspected(
                 suspect[texel, view // 8] |= np.uint8(1 << (view % 8))
         # A suspect view whose weight could not move the texel's value by _NEGLIGIBLE of the value
         # range gets no ray, and is left out (view_taps.NEGLIGIBLE_VIEW_WEIGHT).
-        if suspect[texel].any():
+        if _any_suspect(suspect, texel):
             for view in range(cameras.shape[0]):
                 if suspect[texel, view // 8] & np.uint8(1 << (view % 8)):
                     cosine = _projected(point, normal, view, cameras, parameters, images.shape[1])[4]
                     if _power(cosine, parameters[_ALPHA]) < parameters[_NEGLIGIBLE] * weight[texel]:
                         suspect[texel, view // 8] &= ~np.uint8(1 << (view % 8))
+        if not _any_suspect(suspect, texel):
+            _normalise(texel, values, weight)
 
 
 def _suspect_pairs(suspect, flagged, corners, barycentrics, vertices, cameras):
@@ -291,20 +319,24 @@ def _suspect_pairs(suspect, flagged, corners, barycentrics, vertices, cameras):
     `flagged` (increasing), in (texel, view) order: texel (P,) int64, view (P,) int64, the texel's
     surface point (P, 3) float32 and its camera depth in that view (P,) float32."""
     flags = suspect.reshape(-1)
-    count = 0
-    for entry in flagged:
-        bits = int(flags[entry])
+    starts = np.zeros(flagged.shape[0] + 1, np.int64)
+    for index in numba.prange(flagged.shape[0]):
+        bits, count = int(flags[flagged[index]]), 0
         while bits:
             bits &= bits - 1
             count += 1
+        starts[index + 1] = count
+    starts = np.cumsum(starts)
+    count = starts[-1]
     texels = np.empty(count, np.int64)
     views = np.empty(count, np.int64)
     points = np.empty((count, 3), np.float32)
     depths = np.empty(count, np.float32)
-    pair = 0
-    for entry in flagged:
+    for index in numba.prange(flagged.shape[0]):
+        entry = flagged[index]
         texel, byte = entry // suspect.shape[1], entry % suspect.shape[1]
         px, py, pz = _interpolated(texel, corners, barycentrics, vertices)
+        pair = starts[index]
         for bit in range(8):
             if int(flags[entry]) & (1 << bit):
                 view = 8 * byte + bit
@@ -416,12 +448,13 @@ def _surface_depth(mask, depth, out):
                     out[view, padded_row, padded_col] = depth[view, padded_row - 1, padded_col - 1]
 
 
-def _normalise(values, weight):
-    """values[t] /= weight[t] where weight[t] > 0."""
-    for texel in numba.prange(values.shape[0]):
-        if weight[texel] > 0:
-            for channel in range(values.shape[1]):
-                values[texel, channel] /= weight[texel]
+def _normalise_suspected(flagged, bytes_per_texel, values, weight):
+    """_normalise for the texels with flagged suspect bytes (flat indices `flagged`, increasing)."""
+    for index in numba.prange(flagged.shape[0]):
+        entry = flagged[index]
+        texel = entry // bytes_per_texel
+        if index == 0 or flagged[index - 1] // bytes_per_texel != texel:  # a texel's first flagged byte
+            _normalise(texel, values, weight)
 
 
 # Signatures: the views' images, mask and depth may be strided (a keyframe's views are every K-th
@@ -434,12 +467,14 @@ _gather_unsuspected_kernel = compiled(
     f"({_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT}, uint8[:, ::1])", _gather_unsuspected, parallel=True
 )
 _suspect_pairs_kernel = compiled(
-    "(uint8[:, ::1], int64[::1], int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1])", _suspect_pairs
+    "(uint8[:, ::1], int64[::1], int32[:, ::1], float32[:, ::1], float32[:, ::1], float32[:, ::1])",
+    _suspect_pairs,
+    parallel=True,
 )
 _add_pairs_kernel = compiled(
     f"(int64[::1], int64[::1], int64[::1], {_ATLAS}, {_FRAME}, {_VIEWS}, {_OUT})", _add_pairs, parallel=True
 )
-_normalise_kernel = compiled(f"({_OUT})", _normalise, parallel=True)
+_normalise_suspected_kernel = compiled(f"(int64[::1], int64, {_OUT})", _normalise_suspected, parallel=True)
 _surface_depth_kernel = compiled(
     "(boolean[:, :, :], float32[:, :, :], float32[:, :, ::1])", _surface_depth, parallel=True
 )
@@ -493,9 +528,6 @@ class CompiledGather:
         texel_atlas, keyframe = (corners, barycentrics, face_of_texel), (vertices, vertex_normals, self.face_views)
         pixels = (cameras, parameters, images, self.surface_depth)
 
-        values.fill(0.0)
-        weight.fill(0.0)
-        self.suspect.fill(0)
         # Texels in chunks that the threads take in turn: their work varies over the atlas (a static
         # split in halves left one of two threads waiting a quarter of the time).
         with numba.parallel_chunksize(_TEXELS_PER_CHUNK):
@@ -511,7 +543,7 @@ class CompiledGather:
             starts = _texel_runs(texels, _RUNS)
             with numba.parallel_chunksize(1):
                 _add_pairs_kernel(starts, texels, pair_views, *texel_atlas, *keyframe, *pixels, values, weight)
-        _normalise_kernel(values, weight)
+        _normalise_suspected_kernel(flagged, self.suspect.shape[1], values, weight)
 
 
 def _camera_table(rig: CameraRig, size: int, occlusion: float, alpha: float) -> tuple[np.ndarray, np.ndarray]:
