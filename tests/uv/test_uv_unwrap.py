@@ -220,7 +220,18 @@ def test_chart_ids_follow_shared_uv_points():
         [[0.0, 0.0], [0.4, 0.0], [0.0, 0.4], [0.6, 0.6], [1.0, 0.6], [0.6, 1.0], [0.4, 0.0], [0.0, 0.4], [0.4, 0.4]]
     )
     faces = torch.tensor([[0, 1, 2], [3, 4, 5], [6, 8, 7]])  # face 2 touches face 0 through copied UV points
-    assert chart_ids(uvs, faces).tolist() in ([0, 1, 0], [1, 0, 1])
+    assert chart_ids(uvs, faces).tolist() == [0, 1, 0]  # charts numbered in the order of their first face
+
+
+def test_chart_ids_join_a_long_strip_whose_faces_come_in_reverse_order():
+    """2000 triangles in a strip, each sharing an edge with the next, listed from the far end: one
+    chart, however many rounds its labels take to travel along it."""
+    count = 2000
+    uvs = torch.stack([torch.arange(count + 2) / (count + 2), (torch.arange(count + 2) % 2) / 10], dim=1)
+    faces = torch.stack([torch.arange(count), torch.arange(count) + 1, torch.arange(count) + 2], dim=1).flip(0)
+    faces = torch.cat([faces, torch.tensor([[count + 2, count + 3, count + 4]])])  # and a chart of its own
+    uvs = torch.cat([uvs, torch.tensor([[0.5, 0.8], [0.6, 0.8], [0.5, 0.9]])])
+    assert chart_ids(uvs, faces).tolist() == [0] * count + [1]
 
 
 def test_atlas_preview_colours_charts_and_leaves_the_background_dark():

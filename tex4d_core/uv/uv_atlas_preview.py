@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from .triangle_raster import golden_ratio_colours, rasterize_segments, rasterize_triangles, uv_to_pixels
@@ -22,19 +21,23 @@ def _uv_corner_keys(uvs: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
 
 
 def chart_ids(uvs: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
-    """(M,) int64 chart of each face (0 .. charts - 1): faces connected through shared UV points."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    corners = _uv_corner_keys(uvs, faces).numpy()
-    num_faces, num_points = corners.shape[0], int(corners.max()) + 1
-    rows = np.repeat(np.arange(num_faces), 3)
-    graph = coo_matrix(
-        (np.ones(rows.size), (rows, num_faces + corners.reshape(-1))), shape=(num_faces + num_points,) * 2
-    )
-    _, labels = connected_components(graph, directed=False)
-    _, compact = np.unique(labels[:num_faces], return_inverse=True)
-    return torch.from_numpy(compact.reshape(-1)).long()
+    """(M,) int64 chart of each face (0 .. charts - 1): faces connected through shared UV points,
+    charts numbered in the order of their first face."""
+    corners = _uv_corner_keys(uvs, faces)
+    num_faces = corners.shape[0]
+    flat_corners = corners.reshape(-1)
+    # Each face's label is a face of its chart, never a later one: every UV point takes the smallest
+    # label of its faces, every face the smallest of its points' and then that face's own (pointer
+    # jumping), until no label changes; then each chart is labelled with its first face.
+    label = torch.arange(num_faces)
+    while True:
+        point_label = torch.full((int(flat_corners.max()) + 1,), num_faces, dtype=torch.int64)
+        point_label.scatter_reduce_(0, flat_corners, label.repeat_interleave(3), "amin")
+        lower = point_label[corners].amin(dim=1)
+        lower = lower[lower]
+        if torch.equal(lower, label):
+            return torch.unique(label, return_inverse=True)[1]
+        label = lower
 
 
 def atlas_preview(uvs: torch.Tensor, faces: torch.Tensor, size: int = 512) -> torch.Tensor:
