@@ -2,11 +2,13 @@
 
 Every segment of one view lies on a line through the camera's centre (perspective) or along its
 forward axis (orthographic), so it projects to a single image point, and only triangles whose
-projection covers that point can meet it. Per view, the triangles are binned into a grid of cells
-over the box of the segments' projections (a triangle in every cell its projected bounding box
-touches), nearest first, and each segment is tested exactly (Moller-Trumbore, float64) against its
-cell's triangles up to the first that lies wholly beyond its end, and against those that cross the
-camera plane (perspective), which do not project. Both faces of a triangle block.
+projection covers that point can meet it. Once per frame (bin_frame), each view's triangles are
+binned into a grid of cells over the image (a triangle in every cell its projected bounding box
+touches), nearest first, with cells about the size of a triangle's box. Then each segment
+(segments_blocked) is tested exactly (Moller-Trumbore, float64) against its cell's triangles up to
+the first that lies wholly beyond its end, and against those that cross a perspective camera's
+plane, which do not project; a segment whose end projects outside the grid (a point off the image)
+is tested against every triangle. Both faces of a triangle block.
 
 Imported only where segments are tested on the CPU (numba is slow to load and may be missing);
 compiled and cached as cpu_threads.compiled says.
@@ -21,15 +23,17 @@ import numpy as np
 
 from ..cpu_threads import compiled
 
-# A triangle's projected bounding box is widened by this fraction of the grid's extent, and a
-# triangle is beyond a segment's end only where its nearest corner is deeper by this fraction of
-# the end's depth: rounding never leaves out a triangle that meets a segment.
+# A triangle's projected box is widened by this fraction of the grid's extent, and a triangle is
+# beyond a segment's end only where its nearest corner is deeper by this fraction of the end's
+# depth: rounding never leaves out a triangle that meets a segment.
 _SLACK = 1e-9
-# Grid cells per triangle of the mesh, and the most cells along a side.
-_CELLS_PER_TRIANGLE = 4
-_MAX_GRID_SIDE = 1024
-# _face_box's first column for a face in no cell, and for one that crosses the camera plane.
-_NO_CELL, _UNBINNED = -1, -2
+# The grid covers the image window widened by this fraction (points just off the image), and has
+# cells the size of the triangles' mean projected box, at most this many per triangle and a side.
+_WINDOW_MARGIN = 0.1
+_MAX_CELLS_PER_TRIANGLE = 4
+_MAX_GRID_SIDE = 2048
+# Kinds of a triangle in a view.
+_BINNED, _OFF_GRID, _UNBINNED = 0, 1, 2
 
 _inlined = numba.njit(inline="always", error_model="numpy")
 
@@ -57,35 +61,6 @@ def _projected(px, py, pz, rotation, centre, perspective):
 
 
 @_inlined
-def _face_box(camera_vertices, faces, face, perspective, extents, view, side):
-    """(first column, first row, last column, last row, nearest depth) of the cells that the face's
-    projection may cover in view `view`'s grid of side x side cells over extents[view] (x0, y0, x1,
-    y1); first column _NO_CELL where it covers none (wholly behind the camera plane, outside the
-    grid, broken vertices), _UNBINNED where it crosses a perspective camera's plane."""
-    near, far = np.inf, -np.inf
-    low_x, low_y, high_x, high_y = np.inf, np.inf, -np.inf, -np.inf
-    for corner in range(3):
-        vertex = faces[face, corner]
-        x, y, z = camera_vertices[vertex, 0], camera_vertices[vertex, 1], camera_vertices[vertex, 2]
-        near, far = min(near, z), max(far, z)
-        if perspective and z > 0:
-            x, y = x / z, y / z
-        low_x, low_y, high_x, high_y = min(low_x, x), min(low_y, y), max(high_x, x), max(high_y, y)
-    if not far > 0 or not math.isfinite(low_x + low_y + high_x + high_y):
-        return _NO_CELL, 0, 0, 0, near
-    if perspective and not near > 0:
-        return _UNBINNED, 0, 0, 0, near
-    x0, y0, x1, y1 = extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3]
-    margin_x, margin_y = _SLACK * (x1 - x0), _SLACK * (y1 - y0)
-    low_x, low_y, high_x, high_y = low_x - margin_x, low_y - margin_y, high_x + margin_x, high_y + margin_y
-    if high_x < x0 or high_y < y0 or low_x > x1 or low_y > y1:
-        return _NO_CELL, 0, 0, 0, near
-    width_x, width_y = (x1 - x0) / side, (y1 - y0) / side
-    first_col, first_row = _cell(low_x, x0, width_x, side), _cell(low_y, y0, width_y, side)
-    return first_col, first_row, _cell(high_x, x0, width_x, side), _cell(high_y, y0, width_y, side), near
-
-
-@_inlined
 def _segment_meets(triangles, face, ox, oy, oz, dx, dy, dz):
     """Whether the segment o .. o + d meets triangle `face` (a row of corner a, b - a, c - a;
     Moller-Trumbore with its barycentrics and distance multiplied by the determinant, so without a
@@ -110,12 +85,13 @@ def _segment_meets(triangles, face, ox, oy, oz, dx, dy, dz):
     return 0 <= t <= determinant
 
 
-def _segments_blocked(vertices, faces, rotations, centres, perspective, origins, reaches, views, side, out):
-    """out[s] = whether the segment origins[s] .. origins[s] + reaches[s] (world space) of view
-    views[s] meets a triangle (module docstring). The segments are read in their given order:
-    sorted by view, their reads were random, which cost more than the grids' lookups."""
-    num_views, num_faces, num_segments, cells = rotations.shape[0], faces.shape[0], views.shape[0], side * side
-    triangles = np.empty((num_faces, 9))  # corner a, b - a, c - a: one row read per test
+def _bin_frame(vertices, faces, rotations, centres, perspective, window):
+    """The grids of one frame (module docstring), as a tuple: triangles (M, 9) (corner a, b - a,
+    c - a), extents (V, 4) (x0, y0, x1, y1), sides (V,), cell_offsets (V + 1,) (view v's cells are
+    cell_offsets[v] .. in cell_starts), cell_starts, cell_faces, cell_near (each cell's faces and
+    their nearest depths, nearest first), unbinned_starts (V + 1,) and unbinned_faces."""
+    num_views, num_faces = rotations.shape[0], faces.shape[0]
+    triangles = np.empty((num_faces, 9))
     for face in numba.prange(num_faces):
         a, b, c = faces[face, 0], faces[face, 1], faces[face, 2]
         for axis in range(3):
@@ -124,94 +100,132 @@ def _segments_blocked(vertices, faces, rotations, centres, perspective, origins,
             triangles[face, 3 + axis] = np.float64(vertices[b, axis]) - corner
             triangles[face, 6 + axis] = np.float64(vertices[c, axis]) - corner
 
-    # The segments' ends in their views, and per view the box of those that project.
-    ends = np.empty((num_segments, 3))  # projected x, y, camera depth
-    projects = np.empty(num_segments, np.bool_)
-    for segment in numba.prange(num_segments):
-        view = views[segment]
-        x, y, z, finite = _projected(
-            np.float64(origins[segment, 0]) + reaches[segment, 0],
-            np.float64(origins[segment, 1]) + reaches[segment, 1],
-            np.float64(origins[segment, 2]) + reaches[segment, 2],
-            rotations[view],
-            centres[view],
-            perspective,
-        )
-        ends[segment, 0], ends[segment, 1], ends[segment, 2], projects[segment] = x, y, z, finite
-    extents = np.empty((num_views, 4))
-    extents[:, :2], extents[:, 2:] = np.inf, -np.inf
-    for segment in range(num_segments):
-        if projects[segment]:
-            view, x, y = views[segment], ends[segment, 0], ends[segment, 1]
-            extents[view, 0], extents[view, 1] = min(extents[view, 0], x), min(extents[view, 1], y)
-            extents[view, 2], extents[view, 3] = max(extents[view, 2], x), max(extents[view, 3], y)
-    for view in range(num_views):
-        if not extents[view, 0] <= extents[view, 2]:
-            extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3] = 0.0, 0.0, 1.0, 1.0
-        extents[view, 2] = max(extents[view, 2], extents[view, 0] + 1e-12)  # cells of positive width
-        extents[view, 3] = max(extents[view, 3], extents[view, 1] + 1e-12)
-
-    # Per view and face its cells (_face_box); the cells' faces, nearest first, at cell_faces[cell_starts[cell]:].
-    boxes = np.empty((num_views, num_faces, 4), np.int64)
+    # Per view and face: its kind, projected box (x0, y0, x1, y1) and nearest depth; per view the
+    # grid: the window (widened) around the binned boxes, cells of their mean size.
+    kinds = np.empty((num_views, num_faces), np.int8)
+    boxes = np.empty((num_views, num_faces, 4))
     nearest = np.empty((num_views, num_faces))
+    extents = np.empty((num_views, 4))
+    sides = np.empty(num_views, np.int64)
+    reach = window * (1 + _WINDOW_MARGIN)
     for view in numba.prange(num_views):
-        camera_vertices = np.empty((vertices.shape[0], 3))
+        camera = np.empty((vertices.shape[0], 3))
         for vertex in range(vertices.shape[0]):
             for axis in range(3):
-                camera_vertices[vertex, axis] = (
-                    rotations[view, axis, 0] * (vertices[vertex, 0] - centres[view, 0])
-                    + rotations[view, axis, 1] * (vertices[vertex, 1] - centres[view, 1])
-                    + rotations[view, axis, 2] * (vertices[vertex, 2] - centres[view, 2])
+                camera[vertex, axis] = (
+                    rotations[view, axis, 0] * (np.float64(vertices[vertex, 0]) - centres[view, 0])
+                    + rotations[view, axis, 1] * (np.float64(vertices[vertex, 1]) - centres[view, 1])
+                    + rotations[view, axis, 2] * (np.float64(vertices[vertex, 2]) - centres[view, 2])
                 )
+        x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+        binned, widths, heights = 0, 0.0, 0.0
         for face in range(num_faces):
-            first_col, first_row, last_col, last_row, near = _face_box(
-                camera_vertices, faces, face, perspective, extents, view, side
-            )
-            boxes[view, face, 0], boxes[view, face, 1], boxes[view, face, 2], boxes[view, face, 3] = (
-                first_col, first_row, last_col, last_row
-            )  # fmt: skip
+            near, far = np.inf, -np.inf
+            low_x, low_y, high_x, high_y = np.inf, np.inf, -np.inf, -np.inf
+            for corner in range(3):
+                vertex = faces[face, corner]
+                x, y, z = camera[vertex, 0], camera[vertex, 1], camera[vertex, 2]
+                near, far = min(near, z), max(far, z)
+                if perspective and z > 0:
+                    x, y = x / z, y / z
+                low_x, low_y, high_x, high_y = min(low_x, x), min(low_y, y), max(high_x, x), max(high_y, y)
             nearest[view, face] = near
-    # Each view's faces nearest first, and each view's cells counted and filled in that order (the
-    # views' cells are disjoint ranges of the tables): each cell's faces come nearest first.
-    order = np.empty((num_views, num_faces), np.int64)
-    counts = np.zeros(num_views * cells + 1, np.int64)
+            low_x, low_y, high_x, high_y = (
+                max(low_x, -reach),
+                max(low_y, -reach),
+                min(high_x, reach),
+                min(high_y, reach),
+            )
+            if not far > 0 or not math.isfinite(near + far):
+                kinds[view, face] = _OFF_GRID  # behind the camera plane, where no segment goes (or broken)
+            elif perspective and not near > 0:
+                kinds[view, face] = _UNBINNED
+            elif not (low_x <= high_x and low_y <= high_y):
+                kinds[view, face] = _OFF_GRID  # outside the window: segments there test every face
+            else:
+                kinds[view, face] = _BINNED
+                boxes[view, face, 0], boxes[view, face, 1] = low_x, low_y
+                boxes[view, face, 2], boxes[view, face, 3] = high_x, high_y
+                x0, y0, x1, y1 = min(x0, low_x), min(y0, low_y), max(x1, high_x), max(y1, high_y)
+                binned += 1
+                widths += high_x - low_x
+                heights += high_y - low_y
+        if binned == 0:
+            x0, y0, x1, y1 = -reach, -reach, reach, reach
+        size = max(x1 - x0, y1 - y0, 1e-12)
+        x1, y1 = x0 + size, y0 + size  # a square grid
+        extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3] = x0, y0, x1, y1
+        mean_box = max(widths, heights) / max(binned, 1)
+        side = int(size / mean_box) if mean_box > 0 else 1
+        side = min(side, int(math.sqrt(_MAX_CELLS_PER_TRIANGLE * max(binned, 1))), _MAX_GRID_SIDE)
+        sides[view] = max(side, 1)
+
+    cell_offsets = np.zeros(num_views + 1, np.int64)
+    for view in range(num_views):
+        cell_offsets[view + 1] = cell_offsets[view] + sides[view] * sides[view]
+    # Each view's faces nearest first, and its cells counted and filled in that order (the views'
+    # cells are disjoint ranges of the tables), so that each cell's faces come nearest first.
+    counts = np.zeros(cell_offsets[-1] + 1, np.int64)
     unbinned_counts = np.zeros(num_views + 1, np.int64)
+    cells = np.empty((num_views, num_faces, 4), np.int64)  # first column, first row, last column, last row
+    order = np.empty((num_views, num_faces), np.int64)
     for view in numba.prange(num_views):
+        x0, y0, side = extents[view, 0], extents[view, 1], sides[view]
+        width = (extents[view, 2] - x0) / side
+        margin = _SLACK * (extents[view, 2] - x0)
         order[view] = np.argsort(nearest[view])
         for face in range(num_faces):
-            if boxes[view, face, 0] == _UNBINNED:
+            if kinds[view, face] == _UNBINNED:
                 unbinned_counts[view + 1] += 1
-            elif boxes[view, face, 0] != _NO_CELL:
-                for row in range(boxes[view, face, 1], boxes[view, face, 3] + 1):
-                    for col in range(boxes[view, face, 0], boxes[view, face, 2] + 1):
-                        counts[view * cells + row * side + col + 1] += 1
+            if kinds[view, face] != _BINNED:
+                continue
+            cells[view, face, 0] = _cell(boxes[view, face, 0] - margin, x0, width, side)
+            cells[view, face, 1] = _cell(boxes[view, face, 1] - margin, y0, width, side)
+            cells[view, face, 2] = _cell(boxes[view, face, 2] + margin, x0, width, side)
+            cells[view, face, 3] = _cell(boxes[view, face, 3] + margin, y0, width, side)
+            for row in range(cells[view, face, 1], cells[view, face, 3] + 1):
+                for col in range(cells[view, face, 0], cells[view, face, 2] + 1):
+                    counts[cell_offsets[view] + row * side + col + 1] += 1
     cell_starts, unbinned_starts = np.cumsum(counts), np.cumsum(unbinned_counts)
     cell_faces = np.empty(cell_starts[-1], np.int32)
     cell_near = np.empty(cell_starts[-1])
     unbinned_faces = np.empty(unbinned_starts[-1], np.int32)
     filled, unbinned_filled = cell_starts[:-1].copy(), unbinned_starts[:-1].copy()
     for view in numba.prange(num_views):
+        side = sides[view]
         for face in order[view]:
-            if boxes[view, face, 0] == _UNBINNED:
+            if kinds[view, face] == _UNBINNED:
                 unbinned_faces[unbinned_filled[view]] = face
                 unbinned_filled[view] += 1
-            elif boxes[view, face, 0] != _NO_CELL:
-                for row in range(boxes[view, face, 1], boxes[view, face, 3] + 1):
-                    for col in range(boxes[view, face, 0], boxes[view, face, 2] + 1):
-                        cell = view * cells + row * side + col
+            elif kinds[view, face] == _BINNED:
+                for row in range(cells[view, face, 1], cells[view, face, 3] + 1):
+                    for col in range(cells[view, face, 0], cells[view, face, 2] + 1):
+                        cell = cell_offsets[view] + row * side + col
                         cell_faces[filled[cell]], cell_near[filled[cell]] = face, nearest[view, face]
                         filled[cell] += 1
+    return (
+        triangles, extents, sides, cell_offsets, cell_starts, cell_faces, cell_near, unbinned_starts, unbinned_faces
+    )  # fmt: skip
 
-    for segment in numba.prange(num_segments):
+
+def _segments_blocked(
+    triangles, extents, sides, cell_offsets, cell_starts, cell_faces, cell_near, unbinned_starts, unbinned_faces,
+    rotations, centres, perspective, origins, reaches, views, out,
+):  # fmt: skip
+    """out[s] = whether the segment origins[s] .. origins[s] + reaches[s] (world space) of view
+    views[s] meets a triangle of the frame binned by _bin_frame (module docstring)."""
+    for segment in numba.prange(views.shape[0]):
         view = views[segment]
         ox, oy, oz = np.float64(origins[segment, 0]), np.float64(origins[segment, 1]), np.float64(origins[segment, 2])
         dx, dy, dz = np.float64(reaches[segment, 0]), np.float64(reaches[segment, 1]), np.float64(reaches[segment, 2])
+        x, y, depth, finite = _projected(ox + dx, oy + dy, oz + dz, rotations[view], centres[view], perspective)
+        x0, y0, x1, y1 = extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3]
         blocked = False
-        if projects[segment]:
-            x0, y0, x1, y1 = extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3]
-            row = _cell(ends[segment, 1], y0, (y1 - y0) / side, side)
-            cell = view * cells + row * side + _cell(ends[segment, 0], x0, (x1 - x0) / side, side)
-            beyond = ends[segment, 2] + _SLACK * abs(ends[segment, 2])
+        if finite and x0 <= x <= x1 and y0 <= y <= y1:
+            side = sides[view]
+            width = (x1 - x0) / side
+            cell = cell_offsets[view] + _cell(y, y0, width, side) * side + _cell(x, x0, width, side)
+            beyond = depth + _SLACK * abs(depth)
             for entry in range(cell_starts[cell], cell_starts[cell + 1]):
                 if cell_near[entry] > beyond:
                     break
@@ -222,46 +236,56 @@ def _segments_blocked(vertices, faces, rotations, centres, perspective, origins,
                 if not blocked and _segment_meets(triangles, unbinned_faces[entry], ox, oy, oz, dx, dy, dz):
                     blocked = True
         else:
-            for face in range(num_faces):
+            for face in range(triangles.shape[0]):
                 if not blocked and _segment_meets(triangles, face, ox, oy, oz, dx, dy, dz):
                     blocked = True
         out[segment] = blocked
 
 
+_bin_frame_kernel = compiled(
+    "(float32[:, ::1], int32[:, ::1], float64[:, :, ::1], float64[:, ::1], boolean, float64)", _bin_frame, parallel=True
+)
 _segments_blocked_kernel = compiled(
-    "(float32[:, ::1], int32[:, ::1], float64[:, :, ::1], float64[:, ::1], boolean, float32[:, ::1],"
-    " float32[:, ::1], int64[::1], int64, boolean[::1])",
+    "(float64[:, ::1], float64[:, ::1], int64[::1], int64[::1], int64[::1], int32[::1], float64[::1], int64[::1],"
+    " int32[::1], float64[:, :, ::1], float64[:, ::1], boolean, float32[:, ::1], float32[:, ::1], int64[::1],"
+    " boolean[::1])",
     _segments_blocked,
     parallel=True,
 )
 
 
-def segments_blocked(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    rotations: np.ndarray,
-    centres: np.ndarray,
-    perspective: bool,
-    origins: np.ndarray,
-    reaches: np.ndarray,
-    views: np.ndarray,
-) -> np.ndarray:
-    """(P,) bool: whether the segment origins[i] .. origins[i] + reaches[i] meets a triangle of the
-    frame (vertices (N, 3), faces (M, 3)). The segments of view v must lie on lines through its
-    camera's centre (perspective) or along its forward axis (orthographic): rotations (V, 3, 3)
-    world-to-camera (rows right, down, forward), centres (V, 3)."""
-    out = np.empty(len(views), np.bool_)
-    side = int(min(max(math.isqrt(_CELLS_PER_TRIANGLE * len(faces)), 1), _MAX_GRID_SIDE))
-    _segments_blocked_kernel(
-        np.ascontiguousarray(vertices, np.float32),
-        np.ascontiguousarray(faces, np.int32),
-        np.ascontiguousarray(rotations, np.float64),
-        np.ascontiguousarray(centres, np.float64),
-        bool(perspective),
-        np.ascontiguousarray(origins, np.float32),
-        np.ascontiguousarray(reaches, np.float32),
-        np.ascontiguousarray(views, np.int64),
-        side,
-        out,
-    )
-    return out
+class FrameGrids:
+    """One frame's triangles binned per view of a rig (module docstring): vertices (N, 3), faces
+    (M, 3), rotations (V, 3, 3) world-to-camera (rows right, down, forward), centres (V, 3); window:
+    half the width of the image in projected coordinates (tan(fov / 2), or the orthographic half
+    extent)."""
+
+    def __init__(self, vertices, faces, rotations, centres, perspective: bool, window: float):
+        self.rotations = np.ascontiguousarray(rotations, np.float64)
+        self.centres = np.ascontiguousarray(centres, np.float64)
+        self.perspective = bool(perspective)
+        self.tables = _bin_frame_kernel(
+            np.ascontiguousarray(vertices, np.float32),
+            np.ascontiguousarray(faces, np.int32),
+            self.rotations,
+            self.centres,
+            self.perspective,
+            float(window),
+        )
+
+    def segments_blocked(self, origins: np.ndarray, reaches: np.ndarray, views: np.ndarray) -> np.ndarray:
+        """(P,) bool: whether the segment origins[i] .. origins[i] + reaches[i] meets a triangle. The
+        segments of view v must lie on lines through its camera's centre (perspective) or along its
+        forward axis (orthographic)."""
+        out = np.empty(len(views), np.bool_)
+        _segments_blocked_kernel(
+            *self.tables,
+            self.rotations,
+            self.centres,
+            self.perspective,
+            np.ascontiguousarray(origins, np.float32),
+            np.ascontiguousarray(reaches, np.float32),
+            np.ascontiguousarray(views, np.int64),
+            out,
+        )
+        return out
