@@ -28,7 +28,8 @@ class FrameOcclusion:
         self.vertices = vertices.detach().cpu().float()
         self.faces = faces.detach().cpu()
         self.kernel = kernel_module("views.occlusion_kernel") if use_kernel else None
-        self.prepared = None  # the kernel's FrameGrids or open3d's RaycastingScene
+        self.grids = None  # the kernel's FrameGrids
+        self.scene = None  # or open3d's RaycastingScene
 
     def segments_blocked(self, origins: torch.Tensor, reaches: torch.Tensor, views: torch.Tensor) -> torch.Tensor:
         """(P,) bool on the CPU: the segment origins[i] .. origins[i] + reaches[i] (P, 3) meets the
@@ -37,10 +38,10 @@ class FrameOcclusion:
         origins, reaches, views = origins.cpu(), reaches.cpu(), views.cpu()
         if self.kernel is None:
             return self._open3d_blocked(origins, reaches)
-        if self.prepared is None:
+        if self.grids is None:
             perspective = self.rig.projection == "perspective"
             window = math.tan(math.radians(self.rig.fov_deg) / 2) if perspective else self.rig.ortho_half_extent
-            self.prepared = self.kernel.FrameGrids(
+            self.grids = self.kernel.FrameGrids(
                 self.vertices.numpy(),
                 self.faces.numpy(),
                 self.rig.rotations().numpy(),
@@ -48,14 +49,14 @@ class FrameOcclusion:
                 perspective,
                 window,
             )
-        return torch.from_numpy(self.prepared.segments_blocked(origins.numpy(), reaches.numpy(), views.numpy()))
+        return torch.from_numpy(self.grids.segments_blocked(origins.numpy(), reaches.numpy(), views.numpy()))
 
     def _open3d_blocked(self, origins: torch.Tensor, reaches: torch.Tensor) -> torch.Tensor:
         import open3d as o3d
 
         from .gbuffer import raycasting_scene
 
-        if self.prepared is None:
-            self.prepared = raycasting_scene(self.vertices, self.faces)
+        if self.scene is None:
+            self.scene = raycasting_scene(self.vertices, self.faces)
         rays = o3d.core.Tensor.from_numpy(torch.cat([origins, reaches], -1).float().contiguous().numpy())
-        return torch.from_numpy(self.prepared.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(np.bool_))
+        return torch.from_numpy(self.scene.test_occlusions(rays, tnear=0.0, tfar=1.0).numpy().astype(np.bool_))
