@@ -33,20 +33,23 @@ def blocked(occlusion: FrameOcclusion, rig: CameraRig, points: torch.Tensor) -> 
 def test_a_triangle_blocks_the_points_behind_it_only(projection, use_kernel):
     rig, centre, forward, right = one_camera(projection)
     down = rig.rotations()[0, 1]
-    # A triangle facing the camera at depth 1, the ray along the forward axis through its middle.
-    middle = centre + forward
-    vertices = torch.stack([middle - right - down, middle + right - down, middle + 2 * down])
-    occlusion = FrameOcclusion(rig, vertices, torch.tensor([[0, 1, 2]]), use_kernel=use_kernel)
+    # A triangle facing the camera at depth 1, the ray along the forward axis through its middle,
+    # and one far off the image (at three times the depth to the side).
+    middle, aside = centre + forward, centre + forward + 3 * right
+    triangle = torch.stack([-right - down, right - down, 2 * down])
+    vertices = torch.cat([middle + triangle, aside + triangle])
+    occlusion = FrameOcclusion(rig, vertices, torch.tensor([[0, 1, 2], [3, 4, 5]]), use_kernel=use_kernel)
     assert (occlusion.kernel is not None) == use_kernel
     points = torch.stack(
         [
             centre + 2 * forward,  # behind it
             centre + 0.5 * forward,  # in front of it
-            centre + 2 * forward + 5 * right,  # behind its plane, beside it
+            centre + 2 * forward - 5 * right,  # behind its plane, beside it
             middle,  # on it: the ray stops short
+            aside + (aside - centre if projection == "perspective" else forward),  # behind the one off the image
         ]
     )
-    assert blocked(occlusion, rig, points) == [True, False, False, False]
+    assert blocked(occlusion, rig, points) == [True, False, False, False, True]
 
 
 @BOTH
