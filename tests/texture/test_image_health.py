@@ -63,3 +63,17 @@ def test_warnings_name_black_and_other_colours(caplog):
     assert red == "Tex4D: the textures: all one colour (1.0, 0.0, 0.0). Likely cause: a flat prompt."
     assert varied is None
     assert [r.getMessage() for r in caplog.records] == [black, red]
+
+
+def test_one_colour_is_settled_by_its_sample_when_only_some_columns_differ(monkeypatch):
+    frames = torch.ones(8, 64, 1024, 3)  # 524288 pixels: a stride of P // 4096 = 128 would divide the width
+    frames[:, 10:50, 10:100] = 0.5  # between every 128th column
+    rows_read = []
+    channel_range = image_health._channel_range
+    monkeypatch.setattr(
+        image_health,
+        "_channel_range",
+        lambda rows, channels: rows_read.append(len(rows)) or channel_range(rows, channels),
+    )
+    assert one_colour(frames) is None
+    assert len(rows_read) == 1 and rows_read[0] <= image_health.ONE_COLOUR_SAMPLE  # no pass over every pixel

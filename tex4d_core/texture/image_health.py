@@ -43,16 +43,28 @@ def refuse_non_finite(images: torch.Tensor, input_name: str, likely_cause: str) 
 
 def one_colour(images: torch.Tensor) -> tuple[float, ...] | None:
     """The colour of a batch (..., C) whose every pixel has it (within one 8-bit step), else None."""
-    pixels = images.detach().reshape(-1, images.shape[-1])
-    if pixels.shape[0] == 0:
+    values = images.detach()
+    if values.numel() == 0:
         return None
-    # Colours that already differ in a sample of the pixels settle it without reading them all.
-    sample = pixels[:: max(1, pixels.shape[0] // ONE_COLOUR_SAMPLE)]
-    for candidates in (sample, pixels):
-        low, high = candidates.amin(0).float(), candidates.amax(0).float()
-        if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
-            return None
+    channels, width = values.shape[-1], values.shape[-2] if values.dim() > 1 else 1
+    pixels = values.reshape(-1, channels)
+    # Colours that already differ in a sample of the pixels settle it without reading them all. The
+    # stride is odd: one that divides the images' width would sample one column (often all background).
+    low, high = _channel_range(pixels[:: max(1, pixels.shape[0] // ONE_COLOUR_SAMPLE) | 1], channels)
+    if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
+        return None
+    # Every pixel, by image rows: reduced column by column, they read several times faster than (P, C).
+    low, high = _channel_range(values.reshape(-1, width * channels), channels)
+    if bool(((high - low) > ONE_COLOUR_TOLERANCE).any()):
+        return None
     return tuple(round(float(v), 3) for v in (low + high) / 2)
+
+
+def _channel_range(rows: torch.Tensor, channels: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each channel's float32 minimum and maximum over (R, n * channels) rows of n pixels."""
+    low = rows.amin(0).view(-1, channels).amin(0)
+    high = rows.amax(0).view(-1, channels).amax(0)
+    return low.float(), high.float()
 
 
 def warn_if_one_colour(images: torch.Tensor, what: str, likely_cause: str) -> str | None:
