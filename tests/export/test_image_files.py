@@ -17,7 +17,18 @@ def _image() -> torch.Tensor:
     return image
 
 
-def test_to_uint8_rounds_and_clamps_without_touching_its_input():
+@pytest.fixture(params=["compiled", "torch"])
+def conversion(request, monkeypatch):
+    """Each form of the 8-bit conversion: the compiled loop (export.quantise_kernel) and the torch form
+    that runs where numba is missing."""
+    if request.param == "torch":
+        monkeypatch.setattr(image_files, "_quantise_kernel", lambda: None)
+    else:
+        assert image_files._quantise_kernel() is not None
+    return request.param
+
+
+def test_to_uint8_rounds_and_clamps_without_touching_its_input(conversion):
     image = _image()
     before = image.clone()
     pixels = to_uint8(image)
@@ -27,20 +38,32 @@ def test_to_uint8_rounds_and_clamps_without_touching_its_input():
     assert torch.equal(image, before)
 
 
-def test_overwriting_conversion_gives_the_same_pixels():
+def test_overwriting_conversion_gives_the_same_pixels(conversion):
     image = _image()
     expected = to_uint8(image)
     np.testing.assert_array_equal(to_uint8(image, overwrite=True), expected)
-    assert not torch.equal(image, _image())  # it did scale the caller's temporary in place
+    if conversion == "torch":
+        assert not torch.equal(image, _image())  # it did scale the caller's temporary in place
+
+
+def test_the_compiled_conversion_gives_the_bytes_of_the_torch_form(monkeypatch):
+    values = torch.rand(300, 256, 3, generator=torch.Generator().manual_seed(1)) * 1.2 - 0.1
+    levels = torch.arange(256 * 3, dtype=torch.float32).view(256, 3) % 256
+    values[0] = levels / 255  # every 8-bit level
+    values[1] = (levels + 0.5) / 255  # and the halves between them
+    values[2, :3] = torch.tensor([[float("inf"), -float("inf"), 1.0], [0.0, -0.0, 1e-30], [1.0 + 1e-7, 0.5, 1.5]])
+    compiled = to_uint8(values)
+    monkeypatch.setattr(image_files, "_quantise_kernel", lambda: None)
+    np.testing.assert_array_equal(compiled, to_uint8(values))
 
 
 @pytest.mark.parametrize("device", DEVICES)
-def test_a_device_image_converts_to_the_same_pixels(device):
+def test_a_device_image_converts_to_the_same_pixels(device, conversion):
     image = _image()
     np.testing.assert_array_equal(to_uint8(image.to(device)), to_uint8(image))
 
 
-def test_an_image_made_by_blocks_of_rows_gives_the_pixels_of_the_whole(monkeypatch):
+def test_an_image_made_by_blocks_of_rows_gives_the_pixels_of_the_whole(monkeypatch, conversion):
     monkeypatch.setattr(image_files, "BLOCK_VALUES", 2 * 11 * 3)  # blocks of 2 rows: 4 of them and 1 row
     image = _image()
     asked = []

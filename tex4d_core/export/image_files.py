@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..cpu_threads import kernel_module
 from .png_encoder import encode_png
 
 # ComfyUI's own savers use level 4: much faster than the default 6 for a few percent of size.
@@ -25,12 +26,17 @@ BLOCK_VALUES = 32768
 
 
 def to_uint8(image: torch.Tensor, overwrite: bool = False) -> np.ndarray:
-    """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded. overwrite=True scales `image` itself in
+    """(H, W, 3) float in 0..1 -> (H, W, 3) uint8, rounded. overwrite=True may scale `image` itself in
     place, saving a frame-sized copy: for a temporary of the caller's own."""
     if image.dim() != 3 or image.shape[-1] != 3:
         raise ValueError(f"expected an (H, W, 3) image, got {tuple(image.shape)}")
-    scaled = image.detach().float()
-    scaled = _scaled_to_255(scaled.clamp_(0, 1) if overwrite else scaled.clamp(0, 1))
+    values = image.detach().float()
+    kernel = _quantise_kernel() if values.device.type == "cpu" else None
+    if kernel is not None:
+        pixels = np.empty(tuple(values.shape), dtype=np.uint8)
+        kernel.quantise(values.contiguous().numpy(), pixels)
+        return pixels
+    scaled = _scaled_to_255(values.clamp_(0, 1) if overwrite else values.clamp(0, 1))
     if scaled.device.type == "cpu":  # numpy casts whole numbers to uint8 ~5x faster than torch on the CPU
         return scaled.numpy().astype(np.uint8)
     return scaled.to(torch.uint8).cpu().numpy()  # on a device: convert there, move a quarter of the bytes
@@ -41,19 +47,28 @@ def to_uint8_by_rows(
 ) -> np.ndarray:
     """The (height, width, 3) uint8 pixels of an image that rows(slice, out) makes a block of rows at a time
     (float in 0..1, into `out`, the previous block's tensor of that shape, where it is not None), the same
-    pixels as to_uint8 of the whole image. On the CPU each block is made, scaled and cast while it is in
+    pixels as to_uint8 of the whole image. On the CPU each block is made and converted while it is in
     cache; an image on a device (on_cpu False) is made whole, as to_uint8 takes it."""
     if not on_cpu:
         return to_uint8(rows(slice(0, height), None), overwrite=True)
+    kernel = _quantise_kernel()
     pixels = np.empty((height, width, 3), dtype=np.uint8)
     step = max(1, BLOCK_VALUES // (3 * width))
     block: torch.Tensor | None = None
     for start in range(0, height, step):
         stop = min(start + step, height)
         out = None if block is None or stop - start != block.shape[0] else block
-        block = _scaled_to_255(rows(slice(start, stop), out).clamp_(0, 1))
-        pixels[start:stop] = block.numpy()  # numpy's cast, as to_uint8's
+        block = rows(slice(start, stop), out)
+        if kernel is not None:
+            kernel.quantise(block.contiguous().numpy(), pixels[start:stop])
+        else:
+            pixels[start:stop] = _scaled_to_255(block.clamp_(0, 1)).numpy()  # numpy's cast, as to_uint8's
     return pixels
+
+
+def _quantise_kernel():
+    """The export.quantise_kernel module, or None where numba cannot be loaded (the torch form then runs)."""
+    return kernel_module("export.quantise_kernel")
 
 
 def _scaled_to_255(image: torch.Tensor) -> torch.Tensor:
