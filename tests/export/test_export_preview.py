@@ -101,4 +101,5 @@ def test_mp4_reads_back_with_every_frame_at_an_even_size(tmp_path):
 def test_mp4_is_encoded_at_its_quality_with_the_fast_preset(tmp_path):
     path = save_mp4(tmp_path, "Tex4D/preview", torch.rand(3, 16, 16, 3), 12.0)
     options = path.read_bytes().split(b"options: ", 1)[1].split(b"\0", 1)[0].decode()  # x264's record of them
-    assert {"ref=1", "subme=2", f"crf={VIDEO_CRF:.1f}"} <= set(options.split())  # veryfast's; medium: ref=3 subme=7
+    # ultrafast's (no CABAC, subme=0); veryfast: cabac=1 subme=2, medium: ref=3 subme=7
+    assert {"cabac=0", "subme=0", f"crf={VIDEO_CRF:.1f}"} <= set(options.split())

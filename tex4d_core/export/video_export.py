@@ -17,9 +17,11 @@ from .image_files import to_uint8
 from .output_files import write_new_file
 
 VIDEO_CRF = 18  # visually lossless for previews
-# x264's speed/size trade at that quality: veryfast takes ~30-40% less encoder CPU than its default
-# (medium) for files the same to ~18% larger: a preview is written on every run and its size hardly matters.
-VIDEO_PRESET = "veryfast"
+# x264's speed/size trade at that quality: a preview is written on every run and its size hardly matters.
+# ultrafast: the example's 72 frames of 1024 x 512 in 0.24 encoder CPU s against veryfast's 0.40-0.85, a
+# 628 KB file against 160 KB, closer to the frames (PSNR 50.1 dB against 45.9; veryfast takes ~30-40% less
+# CPU than x264's default, medium, for files the same to ~18% larger).
+VIDEO_PRESET = "ultrafast"
 WEBP_QUALITY = 70  # lossy: a preview on a node, small enough to load at once
 # libwebp's effort: 36 preview frames took 135 ms at 1 against 337 ms at 4 (the default), 13% larger
 WEBP_METHOD = 1
