@@ -1,15 +1,23 @@
-"""Encoding float images (H, W, 3) in 0..1 as 8-bit PNG/JPEG files or bytes."""
+"""Encoding float images (H, W, 3) in 0..1 as 8-bit PNG/JPEG files or bytes, and sequences of PNG files.
+
+A sequence is written on worker threads (cpu_threads.map_on_workers): each worker makes its frame (e.g.
+interpolates a texture) a block of rows at a time, converting each block to 8 bits while it is in
+cache, then filters, compresses and writes it: torch, numpy, the conversion and zlib release the GIL,
+so frames are made and encoded in parallel, and only a frame's 8-bit pixels exist while its worker
+handles it, so memory stays a few frames' worth however long the sequence. Progress and interruption
+stay on the calling thread.
+"""
 
 from __future__ import annotations
 
 import io
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ..cpu_threads import kernel_module
+from ..cpu_threads import kernel_module, map_on_workers
 from .png_encoder import encode_png
 
 # ComfyUI's own savers use level 4: much faster than the default 6 for a few percent of size.
@@ -64,6 +72,30 @@ def to_uint8_by_rows(
         else:
             pixels[start:stop] = _scaled_to_255(block.clamp_(0, 1)).numpy()  # numpy's cast, as to_uint8's
     return pixels
+
+
+def write_png_sequence(
+    paths: Sequence[Path],
+    image_rows: Callable[[int, slice, torch.Tensor | None], torch.Tensor],
+    size: tuple[int, int],
+    compress_level: int,
+    text: dict[str, str] | None = None,
+    on_written: Callable[[int], None] | None = None,
+    workers: int | None = None,
+    on_cpu: bool = True,
+) -> int:
+    """Writes paths[i] as a PNG of the (height, width) = `size` RGB image in 0..1 whose rows
+    image_rows(i, rows, out) makes on the worker thread, a block of rows at a time
+    (image_files.to_uint8_by_rows): a new tensor when `out` is None, else written into `out`, the
+    block before (reused: its values are overwritten). on_cpu False: the images are made on a device,
+    whole. Calls on_written(n) as the first n files are complete. Returns the number written."""
+    height, width = size
+
+    def write(index: int) -> None:
+        pixels = to_uint8_by_rows(height, width, lambda rows, out: image_rows(index, rows, out), on_cpu)
+        Path(paths[index]).write_bytes(encode_png(pixels, text, compress_level))
+
+    return len(map_on_workers(write, len(paths), on_written, workers))
 
 
 def _quantise_kernel():

@@ -19,9 +19,9 @@ from ..mesh import MeshSequence
 from ..texture import TextureSequence
 from .export_geometry import export_frames, export_rest_pose, frame_duration, require_uvs
 from .glb_export import GlbTexture, animated_mesh_glb, morph_glb_peak_bytes, textured_mesh_glb
+from .image_files import write_png_sequence
 from .obj_export import write_textured_obj
 from .output_files import write_new_folder
-from .png_sequence_writer import write_png_sequence
 
 MESH_FORMATS = ("obj", "glb")
 ANIMATION_FILE = "animation.glb"
