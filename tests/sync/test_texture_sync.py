@@ -68,6 +68,40 @@ def test_hidden_rows_take_the_pixels_that_read_them(scene):
         assert torch.allclose(ours[row], expected, atol=1e-5)
 
 
+@pytest.mark.parametrize("x0_gather", ["bilinear", "nearest"])
+def test_the_gather_lists_taps_then_hidden_pixels_row_by_row_in_their_order(scene, x0_gather):
+    """Entry for entry what a stable sort by row of the taps and the hidden pixels gives (the order
+    within a row fixes the rounding of the sums), built here by sorting."""
+    views, bilinear = scene
+    sync = bilinear if x0_gather == "bilinear" else build_texture_sync(views, 256, torch.arange(3), x0_gather)
+    tm = sync.texel_map
+    texels, keyframes, pixels_per_image = tm.layout.num_texels, tm.num_keyframes, 32 * 32
+    pair_row = torch.searchsorted(tm.entries, tm.pair_keyframe * texels + tm.pair_texel)
+    weights = tm.pair_tap_weights
+    if x0_gather == "nearest":
+        weights = torch.zeros_like(weights).scatter_(1, weights.argmax(dim=1, keepdim=True), 1.0)
+    tap_pixel = (tm.pair_view * keyframes + tm.pair_keyframe)[:, None] * pixels_per_image + tm.pair_taps
+    keyframe = torch.arange(keyframes).view(1, -1, 1, 1).expand_as(tm.pixel_texel)
+    pixel_row = torch.searchsorted(tm.entries, keyframe * texels + tm.pixel_texel.clamp_min(0)).reshape(-1)
+    hidden_pixel = (
+        (tm.pixel_texel >= 0).reshape(-1) & ~tm.visible_entries()[pixel_row.clamp_max(tm.num_entries - 1)]
+    ).nonzero()[:, 0]
+    rows = torch.cat([pair_row[:, None].expand_as(tap_pixel).reshape(-1), pixel_row[hidden_pixel]])
+    pixels = torch.cat([tap_pixel.reshape(-1), hidden_pixel])
+    values = torch.cat([weights.reshape(-1), torch.ones(hidden_pixel.numel())])
+    keep = values > 0
+    order = torch.argsort(rows[keep], stable=True)
+    rows, pixels, values = rows[keep][order], pixels[keep][order], values[keep][order]
+    crow = torch.cat(
+        [torch.zeros(1, dtype=torch.int64), torch.cumsum(torch.bincount(rows, minlength=tm.num_entries), 0)]
+    )
+    assert hidden_pixel.numel() > 0 and torch.equal(sync.gather.crow_indices().long(), crow)
+    gathered = sync.gather_image * pixels_per_image + sync.gather_pixel
+    assert torch.equal(gathered, torch.unique(pixels))
+    assert torch.equal(gathered[sync.gather.col_indices().long()], pixels)
+    assert torch.equal(sync.gather.values(), values)
+
+
 def test_dense_textures_keep_rows_and_fill_the_reference(scene):
     _, sync = scene
     rows = torch.randn(sync.num_rows, 2)

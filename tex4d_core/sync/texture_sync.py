@@ -160,32 +160,35 @@ def build_texture_sync(
     pixel_texel = texel_map.require_pixel_texel()  # (V, K, h, w)
     assert texel_map.entries is not None  # a map of rendered entries only lists its entries
     pixels_per_image = pixel_texel.shape[2] * pixel_texel.shape[3]
+    row_of = torch.full((num_keyframes * num_texels,), -1, dtype=torch.int64)  # (keyframe * T + texel) -> row
+    row_of[texel_map.entries] = torch.arange(num_rows)
 
     # bilinear taps of the visible (keyframe, texel, view) pairs
-    pair_row = torch.searchsorted(texel_map.entries, texel_map.pair_keyframe * num_texels + texel_map.pair_texel)
+    pair_row = row_of[texel_map.pair_keyframe * num_texels + texel_map.pair_texel]
     image = texel_map.pair_view * num_keyframes + texel_map.pair_keyframe
     tap_pixel = image[:, None] * pixels_per_image + texel_map.pair_taps
     visible = torch.zeros(num_rows, dtype=torch.bool)
     visible[pair_row] = True
-
-    # rendered rows without a visible pair gather the pixels that read them
-    keyframe = torch.arange(num_keyframes).view(1, -1, 1, 1).expand_as(pixel_texel)
-    pixel_row = torch.searchsorted(texel_map.entries, keyframe * num_texels + pixel_texel.clamp_min(0)).reshape(-1)
-    foreground = (pixel_texel >= 0).reshape(-1)
-    hidden = foreground & ~visible[pixel_row.clamp_max(num_rows - 1)]
-    hidden_pixel = hidden.nonzero()[:, 0]
-
     tap_weights = texel_map.pair_tap_weights
     if x0_gather == "nearest":
         tap_weights = torch.zeros_like(tap_weights).scatter_(1, tap_weights.argmax(dim=1, keepdim=True), 1.0)
-    rows = torch.cat([pair_row[:, None].expand_as(tap_pixel).reshape(-1), pixel_row[hidden_pixel]])
-    pixels = torch.cat([tap_pixel.reshape(-1), hidden_pixel])
-    weights = torch.cat([tap_weights.reshape(-1), torch.ones(hidden_pixel.numel())])
-    keep = weights > 0
-    rows, pixels, weights = rows[keep], pixels[keep], weights[keep]
-    order = torch.argsort(rows, stable=True)
-    rows, pixels, weights = rows[order], pixels[order], weights[order]
-    gathered, columns = torch.unique(pixels, return_inverse=True)
+    taps_per_pair = tap_weights.shape[1]
+    tap = (tap_weights > 0).reshape(-1).nonzero()[:, 0]  # flat (pair, tap) index: in row order, as the pairs are
+
+    # rendered rows without a visible pair gather the pixels that read them
+    foreground_pixel = (pixel_texel >= 0).reshape(-1).nonzero()[:, 0]
+    keyframe = foreground_pixel // pixels_per_image % num_keyframes
+    foreground_row = row_of[keyframe * num_texels + pixel_texel.reshape(-1)[foreground_pixel]]
+    hidden = (~visible.index_select(0, foreground_row)).nonzero()[:, 0]
+    hidden_pixel, hidden_row = foreground_pixel[hidden], foreground_row[hidden]
+
+    rows, pixels, weights = _in_row_order(
+        (pair_row[tap // taps_per_pair], tap_pixel.reshape(-1)[tap], tap_weights.reshape(-1)[tap]),
+        (hidden_row, hidden_pixel, torch.ones(hidden_pixel.numel())),
+    )
+    gathered_mask = torch.zeros(pixel_texel.numel(), dtype=torch.bool)
+    gathered_mask[pixels] = True
+    gathered, columns = gathered_mask.nonzero()[:, 0], (torch.cumsum(gathered_mask, 0) - 1)[pixels]
     counts = torch.bincount(rows, minlength=num_rows)
     crow = torch.zeros(num_rows + 1, dtype=torch.int64)
     crow[1:] = torch.cumsum(counts, 0)
@@ -196,8 +199,7 @@ def build_texture_sync(
         )
     covered = counts > 0
 
-    background = ~foreground
-    pixel_index = torch.arange(background.numel())
+    pixel_index = torch.arange(pixel_texel.numel())
     images_per_view = num_keyframes * pixels_per_image
     cosine = views.latent.cosine[:, keyframes].float().clamp(MIN_COSINE, 1.0).reshape(-1)
     row_keyframe, row_texel = texel_map.entry_keyframe, texel_map.entry_texel
@@ -209,12 +211,33 @@ def build_texture_sync(
         gather_image=gathered // pixels_per_image,
         gather_pixel=gathered % pixels_per_image,
         gather_cosine=cosine[gathered].contiguous(),
-        pixel_source=torch.where(background, num_rows + pixel_index % images_per_view, pixel_row),
-        background_pixel=background.long(),
+        pixel_source=(num_rows + pixel_index % images_per_view).index_put_((foreground_pixel,), foreground_row),
+        background_pixel=(pixel_texel < 0).reshape(-1).long(),
         per_view_offset=pixel_index // images_per_view * images_per_view,
         covered=covered,
         row_keyframe=row_keyframe,
         row_texel=row_texel,
-        hidden_rows=int(torch.unique(pixel_row[hidden_pixel]).numel()),
+        hidden_rows=int(torch.unique(hidden_row).numel()),
         first_rows=first_covered_rows(row_keyframe, row_texel, covered, num_texels),
     )
+
+
+def _in_row_order(taps: tuple[torch.Tensor, ...], hidden: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+    """The gather's entries, (row, pixel, weight), ordered by row: the taps' (given in row order) and
+    the hidden pixels' (rows without taps; in pixel order within a row). A merge, not a sort of the
+    ~2M entries: each hidden row's pixels go in between the taps of the rows around it."""
+    tap_row, hidden_row = taps[0], hidden[0]
+    order = torch.argsort(hidden_row, stable=True)
+    hidden = tuple(column[order] for column in hidden)
+    place, count = torch.unique_consecutive(torch.searchsorted(tap_row, hidden[0]), return_counts=True)
+    if place.numel() == 0:
+        return taps
+    tap_cuts = place.tolist()
+    hidden_cuts = torch.cumsum(count, 0)[:-1].tolist()
+
+    def merged(tap_column: torch.Tensor, hidden_column: torch.Tensor) -> torch.Tensor:
+        tap_parts = tap_column.tensor_split(tap_cuts)
+        hidden_parts = hidden_column.tensor_split(hidden_cuts)
+        return torch.cat([part for pair in zip(tap_parts, hidden_parts) for part in pair] + [tap_parts[-1]])
+
+    return tuple(merged(tap_column, hidden_column) for tap_column, hidden_column in zip(taps, hidden))
