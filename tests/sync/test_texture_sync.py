@@ -9,6 +9,11 @@ from tex4d_core.sync.reference_uv import combine_reference
 from tex4d_core.sync.texture_sync import MIN_COSINE, build_texture_sync
 
 
+def channel_last(images: torch.Tensor) -> torch.Tensor:
+    """(V, K, C, h, w) images laid out channel-last in memory, as the sampler's renders are."""
+    return images.permute(0, 1, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)
+
+
 @pytest.fixture(scope="module")
 def scene():
     # a coarse sphere: some rendered texels are hidden from the texel-centric ray test at silhouettes
@@ -33,6 +38,8 @@ def test_aggregate_weights_each_pixel_by_its_cosine(scene):
     images = torch.randn(3, 3, 2, 32, 32, dtype=torch.float64)
     alpha = 3.0
     ours = sync.aggregate(images, alpha)
+    # the sampler's images are channel-last in memory: the same values, gathered without a copy
+    assert torch.equal(sync.aggregate(channel_last(images), alpha), ours)
     cosine = views.latent.cosine.double().clamp(MIN_COSINE, 1)
     rows = torch.searchsorted(tm.entries, tm.pair_keyframe * tm.layout.num_texels + tm.pair_texel)
     for row in torch.unique(rows)[::37].tolist():
@@ -96,9 +103,8 @@ def test_the_gather_lists_taps_then_hidden_pixels_row_by_row_in_their_order(scen
         [torch.zeros(1, dtype=torch.int64), torch.cumsum(torch.bincount(rows, minlength=tm.num_entries), 0)]
     )
     assert hidden_pixel.numel() > 0 and torch.equal(sync.gather.crow_indices().long(), crow)
-    gathered = sync.gather_image * pixels_per_image + sync.gather_pixel
-    assert torch.equal(gathered, torch.unique(pixels))
-    assert torch.equal(gathered[sync.gather.col_indices().long()], pixels)
+    assert torch.equal(sync.gathered_pixel, torch.unique(pixels))
+    assert torch.equal(sync.gathered_pixel[sync.gather.col_indices().long()], pixels)
     assert torch.equal(sync.gather.values(), values)
 
 
@@ -123,7 +129,9 @@ def test_shared_background_x0_averages_the_views_that_see_background(scene):
     count = background.sum(0, keepdim=True)
     weights = torch.where(count > 0, background / count.clamp_min(1), 1.0 / 3)[:, :, None]
     expected = (x0 * weights).sum(0).permute(0, 2, 3, 1)
-    assert torch.allclose(shared_background_x0(x0, shared_background_mix(mask)), expected, atol=1e-6)
+    mix = shared_background_mix(mask)
+    assert torch.allclose(shared_background_x0(x0, mix), expected, atol=1e-6)
+    assert torch.equal(shared_background_x0(channel_last(x0), mix), shared_background_x0(x0, mix))
 
 
 def test_nearest_gather_takes_the_largest_bilinear_tap(scene):
@@ -157,7 +165,7 @@ def test_the_operators_move_to_a_device_and_give_the_cpus_values_there(scene, de
     _, sync = scene
     moved = sync.to(torch.device(device))
     tensors = [value for value in vars(moved).values() if isinstance(value, torch.Tensor)]
-    assert len(tensors) == 11 and all(tensor.device.type == device for tensor in tensors)  # the sparse gather too
+    assert len(tensors) == 10 and all(tensor.device.type == device for tensor in tensors)  # the sparse gather too
     assert moved.texel_map is sync.texel_map  # the build's record stays on the CPU
     rows, images = torch.randn(sync.num_rows, 3), torch.randn(3, 3, 2, 32, 32)
     for background in (torch.randn(3, 32, 32, 3), torch.randn(3, 3, 32, 32, 3)):

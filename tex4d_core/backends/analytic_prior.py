@@ -164,8 +164,9 @@ class AnalyticPriorDenoiser(Denoiser):
             )
         num_views, num_keyframes, size = latent.num_views, latent.num_keyframes, latent.image_size
         times = keyframe_time_fractions(num_keyframes)[None, :, None, None].expand(num_views, -1, size, size)
-        texture = self.mean_latent(latent.uv, times, prompt)  # (V, K, h, w, C)
-        mean = torch.where(latent.mask[..., None], texture, torch.full_like(texture, self.background_level))
+        shape = (num_views, num_keyframes, size, size, self.latent_channels)
+        mean = torch.full(shape, self.background_level, device=latent.uv.device)
+        mean[latent.mask] = self.mean_latent(latent.uv[latent.mask], times[latent.mask], prompt)  # the texture, seen
         device = host_hooks.torch_device()
         field = build_video_field(
             num_keyframes,
@@ -200,21 +201,26 @@ class AnalyticPriorDenoiser(Denoiser):
         return mean + conditioning.field.sample(mean.shape[0], self.latent_channels, generator)
 
     def _to_rgb(self, latents: torch.Tensor) -> torch.Tensor:
-        """(B, K, C, h, w) -> (B, K, 3, h, w) before clamping."""
+        """(B, K, C, h, w) -> (B, K, h, w, 3) channel-last, before clamping."""
         # not blocking: previews run every step, and a blocking copy waits for the GPU's queue
         matrix = self.decode_matrix.to(latents.device, latents.dtype, non_blocking=True)
-        return 0.5 + torch.einsum("ic,bkchw->bkihw", matrix, latents)
+        return 0.5 + torch.einsum("ic,bkchw->bkhwi", matrix, latents)
 
     def decode(self, latents: torch.Tensor) -> torch.Tensor:
         batch, frames = latents.shape[:2]
-        rgb = self._to_rgb(latents).flatten(0, 1)
+        rgb = self._to_rgb(latents)
         if self.spatial_compression > 1:
-            rgb = F.interpolate(rgb, scale_factor=self.spatial_compression, mode="bilinear", align_corners=False)
-        # in place and not made contiguous: a view's video at 768 px is 0.7 GB a copy at 100 keyframes
-        return rgb.clamp_(0, 1).unflatten(0, (batch, frames)).permute(0, 1, 3, 4, 2)
+            # channel-last in memory, which interpolate keeps: the sampler's copy into its IMAGE is a plain one
+            channels_first = rgb.flatten(0, 1).permute(0, 3, 1, 2)
+            rgb = F.interpolate(
+                channels_first, scale_factor=self.spatial_compression, mode="bilinear", align_corners=False
+            )
+            rgb = rgb.permute(0, 2, 3, 1).unflatten(0, (batch, frames))
+        # in place and not copied: a view's video at 768 px is 0.7 GB a copy at 100 keyframes
+        return rgb.clamp_(0, 1)
 
     def preview(self, latents: torch.Tensor) -> torch.Tensor:
-        return self._to_rgb(latents).clamp(0, 1).permute(0, 1, 3, 4, 2)
+        return self._to_rgb(latents).clamp(0, 1)
 
     def solid_color_latent(self, rgb: torch.Tensor) -> torch.Tensor:
         target = torch.as_tensor(rgb, dtype=torch.float64).reshape(3, 1) - 0.5

@@ -23,9 +23,7 @@ class SharedBackgroundMix:
     see background count. (Where every view sees foreground the value is never shown; the plain
     mean keeps the state finite there.)"""
 
-    keyframe: torch.Tensor  # (M,) int64 positions of those pixels
-    row: torch.Tensor  # (M,) int64
-    col: torch.Tensor  # (M,) int64
+    pixel: torch.Tensor  # (M,) int64 (k * h + i) * w + j of those pixels
     weights: torch.Tensor  # (V, M) float32 share of each view's prediction, summing to 1 over the views
 
 
@@ -33,15 +31,17 @@ def shared_background_mix(mask: torch.Tensor) -> SharedBackgroundMix:
     """From the (V, K, h, w) foreground mask."""
     background = (~mask).float()
     count = background.sum(dim=0)
-    keyframe, row, col = ((count > 0) & (count < mask.shape[0])).nonzero(as_tuple=True)
-    return SharedBackgroundMix(keyframe, row, col, background[:, keyframe, row, col] / count[keyframe, row, col])
+    pixel = ((count > 0) & (count < mask.shape[0])).reshape(-1).nonzero()[:, 0]
+    return SharedBackgroundMix(pixel, background.flatten(1)[:, pixel] / count.reshape(-1)[pixel])
 
 
 def shared_background_x0(x0_views: torch.Tensor, mix: SharedBackgroundMix) -> torch.Tensor:
     """(V, K, C, h, w) predictions -> (K, h, w, C) channel-last x0 of the shared background."""
     x0 = x0_views.mean(dim=0).permute(0, 2, 3, 1).contiguous()  # reduce in the views' own layout, then transpose
-    picked = x0_views[:, mix.keyframe, :, mix.row, mix.col]  # (M, V, C)
-    x0[mix.keyframe, mix.row, mix.col] = torch.einsum("mvc,vm->mc", picked, mix.weights.to(picked.dtype))
+    # a view, not a copy, of channel-last predictions (the sampler's); rows of C values gather fast
+    pixels = x0_views.permute(0, 1, 3, 4, 2).flatten(1, 3)
+    picked = pixels.index_select(1, mix.pixel)  # (V, M, C)
+    x0.view(-1, x0.shape[-1])[mix.pixel] = torch.einsum("vmc,vm->mc", picked, mix.weights.to(picked.dtype))
     return x0
 
 

@@ -45,8 +45,7 @@ class TextureSync:
     gather_mode: str  # "bilinear" or "nearest" taps of the x0 gather
     full_layout_texels: int  # chart texels of the whole texture, before the restriction to read texels
     gather: torch.Tensor  # (E, G) sparse CSR float32: bilinear tap (or hidden-row pixel) weights
-    gather_image: torch.Tensor  # (G,) int64 image v * K + k of each gathered pixel
-    gather_pixel: torch.Tensor  # (G,) int64 pixel i * w + j of each gathered pixel in its image
+    gathered_pixel: torch.Tensor  # (G,) int64 ((v * K + k) * h + i) * w + j of each gathered pixel
     gather_cosine: torch.Tensor  # (G,) float32 cos of each gathered pixel's view angle, >= MIN_COSINE
     pixel_source: torch.Tensor  # (V*K*h*w,) int64 row a foreground pixel reads, E + (k * h + i) * w + j on background
     background_pixel: torch.Tensor  # (V*K*h*w,) int64 1 on background pixels, 0 on foreground
@@ -87,9 +86,8 @@ class TextureSync:
     def aggregate(self, images: torch.Tensor, alpha: float) -> torch.Tensor:
         """(V, K, C, h, w) -> (E, C) cos^alpha-weighted means (Eq. 3)."""
         channels = images.shape[2]
-        pixels = images.reshape(-1, channels, images.shape[-2] * images.shape[-1])[
-            self.gather_image, :, self.gather_pixel
-        ]
+        # a view, not a copy, of channel-last images (the sampler's); rows of C values gather fast
+        pixels = images.permute(0, 1, 3, 4, 2).reshape(-1, channels).index_select(0, self.gathered_pixel)
         weights = (self.gather_cosine ** float(alpha))[:, None]
         total = self.gather @ (pixels.float() * weights)
         weight = self.gather @ weights
@@ -208,8 +206,7 @@ def build_texture_sync(
         gather_mode=x0_gather,
         full_layout_texels=full_layout.num_texels,
         gather=gather,
-        gather_image=gathered // pixels_per_image,
-        gather_pixel=gathered % pixels_per_image,
+        gathered_pixel=gathered,
         gather_cosine=cosine[gathered].contiguous(),
         pixel_source=(num_rows + pixel_index % images_per_view).index_put_((foreground_pixel,), foreground_row),
         background_pixel=(pixel_texel < 0).reshape(-1).long(),
