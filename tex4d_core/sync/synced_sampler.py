@@ -33,7 +33,6 @@ import torch
 
 from .. import host_hooks
 from ..backends import Denoiser, latent_frame_keyframes
-from ..cpu_threads import one_torch_thread
 from ..errors import Tex4DInputError
 from ..memory_guard import check_memory
 from ..uv import TexelLayout
@@ -149,8 +148,8 @@ def prepare_texture_sync(
     the same texture size and gather."""
     check_views_fit_denoiser(views, denoiser)
     keyframes = latent_frame_keyframes(views.num_keyframes, denoiser.temporal_compression)
-    with one_torch_thread():  # torch's ops beside open3d's ray-casting threads
-        return build_texture_sync(views, latent_texture_size, keyframes, x0_gather)
+    # on the host's torch threads: the occlusion kernel's threads run between torch's ops, not beside them
+    return build_texture_sync(views, latent_texture_size, keyframes, x0_gather)
 
 
 def sample_synced(
