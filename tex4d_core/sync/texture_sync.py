@@ -110,12 +110,13 @@ class TextureSync:
         """Fraction of the rows that pixels read which pixels of two or more views read. Views meet in
         the state only there; elsewhere each row's noise is seen by one view alone."""
         num_views = self.texel_map.num_views
-        foreground = self.background_pixel == 0
-        view = torch.arange(self.pixel_source.numel(), device=self.device) // (self.pixel_source.numel() // num_views)
-        pairs = torch.unique(self.pixel_source[foreground] * num_views + view[foreground])
-        readers = torch.bincount(pairs // num_views, minlength=self.num_rows)
-        read = readers > 0
-        return float((readers >= 2).sum()) / max(int(read.sum()), 1)
+        foreground = (self.background_pixel == 0).nonzero()[:, 0]
+        view = foreground // (self.pixel_source.numel() // num_views)
+        # (row, view): some pixel of that view reads that row
+        read = torch.zeros(self.num_rows, num_views, dtype=torch.bool, device=self.device)
+        read.view(-1)[self.pixel_source[foreground] * num_views + view] = True
+        readers = read.sum(dim=1)
+        return float((readers >= 2).sum()) / max(int((readers > 0).sum()), 1)
 
     def shared_pixel_fraction(self) -> float:
         """Fraction of foreground pixels that read the same texel as another pixel of their image:
