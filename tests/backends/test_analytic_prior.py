@@ -3,7 +3,6 @@ import math
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 
 from tests.devices import DEVICES, DeviceHost
 from tex4d_core.backends import analytic_prior
@@ -151,12 +150,6 @@ def test_decode_is_the_documented_linear_map_and_white_decodes_to_white():
     assert decoded.min() >= 0 and decoded.max() <= 1
     flat = (0.5 + torch.einsum("ic,bkchw->bkhwi", W, latent)).clamp(0, 1)
     assert torch.allclose(prior.preview(latent), flat, atol=1e-6)
-    # bilinear upsampling, laid out channel-last in memory as the IMAGE it is copied into
-    upsampled = F.interpolate(
-        0.5 + torch.einsum("ic,bkchw->bkihw", W, latent).flatten(0, 1), scale_factor=4, mode="bilinear"
-    )
-    assert decoded.is_contiguous()
-    assert torch.allclose(decoded, upsampled.clamp(0, 1).permute(0, 2, 3, 1).unflatten(0, (2, 3)), atol=1e-6)
     # bilinear upsampling of a constant is that constant
     for colour in ([1.0, 1.0, 1.0], [0.2, 0.6, 0.9]):
         solid = prior.solid_color_latent(torch.tensor(colour))

@@ -201,26 +201,21 @@ class AnalyticPriorDenoiser(Denoiser):
         return mean + conditioning.field.sample(mean.shape[0], self.latent_channels, generator)
 
     def _to_rgb(self, latents: torch.Tensor) -> torch.Tensor:
-        """(B, K, C, h, w) -> (B, K, h, w, 3) channel-last, before clamping."""
+        """(B, K, C, h, w) -> (B, K, 3, h, w) before clamping."""
         # not blocking: previews run every step, and a blocking copy waits for the GPU's queue
         matrix = self.decode_matrix.to(latents.device, latents.dtype, non_blocking=True)
-        return 0.5 + torch.einsum("ic,bkchw->bkhwi", matrix, latents)
+        return 0.5 + torch.einsum("ic,bkchw->bkihw", matrix, latents)
 
     def decode(self, latents: torch.Tensor) -> torch.Tensor:
         batch, frames = latents.shape[:2]
-        rgb = self._to_rgb(latents)
+        rgb = self._to_rgb(latents).flatten(0, 1)
         if self.spatial_compression > 1:
-            # channel-last in memory, which interpolate keeps: the sampler's copy into its IMAGE is a plain one
-            channels_first = rgb.flatten(0, 1).permute(0, 3, 1, 2)
-            rgb = F.interpolate(
-                channels_first, scale_factor=self.spatial_compression, mode="bilinear", align_corners=False
-            )
-            rgb = rgb.permute(0, 2, 3, 1).unflatten(0, (batch, frames))
-        # in place and not copied: a view's video at 768 px is 0.7 GB a copy at 100 keyframes
-        return rgb.clamp_(0, 1)
+            rgb = F.interpolate(rgb, scale_factor=self.spatial_compression, mode="bilinear", align_corners=False)
+        # in place and not made contiguous: a view's video at 768 px is 0.7 GB a copy at 100 keyframes
+        return rgb.clamp_(0, 1).unflatten(0, (batch, frames)).permute(0, 1, 3, 4, 2)
 
     def preview(self, latents: torch.Tensor) -> torch.Tensor:
-        return self._to_rgb(latents).clamp(0, 1)
+        return self._to_rgb(latents).clamp(0, 1).permute(0, 1, 3, 4, 2)
 
     def solid_color_latent(self, rgb: torch.Tensor) -> torch.Tensor:
         target = torch.as_tensor(rgb, dtype=torch.float64).reshape(3, 1) - 0.5
