@@ -164,8 +164,9 @@ class AnalyticPriorDenoiser(Denoiser):
             )
         num_views, num_keyframes, size = latent.num_views, latent.num_keyframes, latent.image_size
         times = keyframe_time_fractions(num_keyframes)[None, :, None, None].expand(num_views, -1, size, size)
-        texture = self.mean_latent(latent.uv, times, prompt)  # (V, K, h, w, C)
-        mean = torch.where(latent.mask[..., None], texture, torch.full_like(texture, self.background_level))
+        shape = (num_views, num_keyframes, size, size, self.latent_channels)
+        mean = torch.full(shape, self.background_level, device=latent.uv.device)
+        mean[latent.mask] = self.mean_latent(latent.uv[latent.mask], times[latent.mask], prompt)  # the texture, seen
         device = host_hooks.torch_device()
         field = build_video_field(
             num_keyframes,
