@@ -4,7 +4,7 @@ Every segment of one view lies on a line through the camera's centre (perspectiv
 forward axis (orthographic), so it projects to a single image point, and only triangles whose
 projection covers that point can meet it. Once per frame (bin_frame), each view's triangles are
 binned into a grid of cells over the image (a triangle in every cell its projected bounding box
-touches), nearest first, with cells about the size of a triangle's box. Then each segment
+touches), nearest first, with cells about half the size of a triangle's box. Then each segment
 (segments_blocked) is tested exactly (Moller-Trumbore, float64) against its cell's triangles up to
 the first that lies wholly beyond its end, and against those that cross a perspective camera's
 plane, which do not project; a segment whose end projects outside the grid (a point off the image)
@@ -28,8 +28,10 @@ from ..cpu_threads import compiled
 # depth: rounding never leaves out a triangle that meets a segment.
 _SLACK = 1e-9
 # The grid covers the image window widened by this fraction (points just off the image), and has
-# cells the size of the triangles' mean projected box, at most this many per triangle and a side.
+# cells this fraction of the triangles' mean projected box (the fastest of 0.25-4 on CesiumMan and
+# the demo), at most this many per triangle and a side.
 _WINDOW_MARGIN = 0.1
+_CELL_PER_BOX = 0.5
 _MAX_CELLS_PER_TRIANGLE = 4
 _MAX_GRID_SIDE = 2048
 # Kinds of a triangle in a view.
@@ -155,8 +157,8 @@ def _bin_frame(vertices, faces, rotations, centres, perspective, window):
         size = max(x1 - x0, y1 - y0, 1e-12)
         x1, y1 = x0 + size, y0 + size  # a square grid
         extents[view, 0], extents[view, 1], extents[view, 2], extents[view, 3] = x0, y0, x1, y1
-        mean_box = max(widths, heights) / max(binned, 1)
-        side = int(size / mean_box) if mean_box > 0 else 1
+        cell = _CELL_PER_BOX * max(widths, heights) / max(binned, 1)
+        side = int(size / cell) if cell > 0 else 1
         side = min(side, int(math.sqrt(_MAX_CELLS_PER_TRIANGLE * max(binned, 1))), _MAX_GRID_SIDE)
         sides[view] = max(side, 1)
 
