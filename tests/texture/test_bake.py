@@ -308,26 +308,28 @@ def test_the_bake_gives_the_same_textures_on_the_hosts_device(device):
     torch.testing.assert_close(textures, expected, rtol=0, atol=1e-4)
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
-def test_the_compiled_keyframe_write_equals_the_torch_one(dtype, monkeypatch):
+def test_the_compiled_keyframe_write_equals_the_torch_one(monkeypatch):
     """A keyframe's values clamped into its texture, its coverage and seen mask: the compiled pass
-    (texture.bake_kernel, float32 outputs only) gives the torch form's to the bit."""
+    (texture.bake_kernel, float32 outputs) gives the torch form's to the bit, and half-precision
+    outputs (the torch form's) hold the same values rounded."""
     generator = torch.Generator().manual_seed(3)
     texels = torch.randperm(40 * 40, generator=generator)[:900].sort().values
     values = torch.rand(900, 3, generator=generator) * 1.4 - 0.2  # some outside 0..1
     weight = torch.rand(900, generator=generator) - 0.3  # some unseen
 
-    def written():
+    def written(dtype):
         texture, coverage = torch.zeros(40 * 40, 3, dtype=dtype), torch.zeros(40 * 40, dtype=dtype)
         seen = torch.zeros(900, dtype=torch.bool)
         write_keyframe(values, weight, texels, texture, coverage, seen)
         return texture, coverage, seen
 
-    compiled = written()
+    compiled, half = written(torch.float32), written(torch.float16)
     monkeypatch.setattr(bake, "_bake_kernel", lambda: None)
-    in_torch = written()
+    in_torch = written(torch.float32)
     assert torch.equal(compiled[2], weight > 0)
     assert int((compiled[1] == COVERAGE_SEEN).sum()) == int((weight > 0).sum())
     assert float(compiled[0].min()) == 0.0 and float(compiled[0].max()) <= 1.0
     for ours, theirs in zip(compiled, in_torch):
         assert torch.equal(ours, theirs)
+    assert torch.equal(half[0], compiled[0].half()) and torch.equal(half[1], compiled[1].half())
+    assert torch.equal(half[2], compiled[2])
