@@ -2,9 +2,9 @@
 
 The same computation as the torch path of sync.depth_tested_gather, pair by pair in float32, without
 its (pairs, ...) temporaries: one parallel pass over the texels interpolates each texel's surface
-point and normal, projects it into every view, tests its four bilinear taps against the G-buffer's
-depth and accumulates the cos^alpha-weighted samples of the pairs that no tap shows an occluder
-for; it also clears the texel's sums first and divides those of texels without suspects (no
+point and normal, projects it into every view (a chunk of texels at a time, on vector
+instructions), tests its four bilinear taps against the G-buffer's depth and accumulates the
+cos^alpha-weighted samples of the pairs that no tap shows an occluder for; it also clears the texel's sums first and divides those of texels without suspects (no
 separate passes over the texels). The few pairs whose taps do (suspects) are listed for the
 occlusion ray, those that the ray finds unblocked are added afterwards, and only then are their
 texels divided.
@@ -41,9 +41,17 @@ _CULL_MARGIN = np.float32(1e-4)
 _SCALE, _PIXEL_WIDTH, _FOOTPRINTS, _MAX_SLOPE, _OCCLUSION, _ALPHA, _PERSPECTIVE, _NEGLIGIBLE, _PARAMETERS = range(9)
 # Pair outcomes of _add_pair.
 _UNSEEN, _ADDED, _SUSPECT = 0, 1, 2
+# Rows of a chunk's surface table (the texels' points and unit normals) and of its projections per view.
+_POINT_X, _POINT_Y, _POINT_Z, _UNIT_NORMAL_X, _UNIT_NORMAL_Y, _UNIT_NORMAL_Z, _SURFACE_ROWS = range(7)
+_SEEN, _DEPTH, _X, _Y, _COSINE, _TOLERANCE, _PROJECTION_ROWS = range(7)
+# Texels per chunk of the main pass: its two tables stay in the first-level cache.
+_CHUNK_TEXELS = 64
 
 
 _inlined = numba.njit(inline="always", error_model="numpy")
+# A helper called from a parallel loop that is not inlined into it: numba's analysis of parallel loops
+# fails on _view_constants' tuples (numba 0.68).
+_called = numba.njit(error_model="numpy")
 
 
 @_inlined
@@ -133,41 +141,95 @@ def _face_plane(face_views, face, view, x, y, half, perspective):
 
 
 @_inlined
-def _projected(point, normal, view, cameras, parameters, size):
-    """(faces the view from in front and falls inside its image, camera depth, pixel x, pixel y,
-    cosine, pixel footprint) of a surface point with unit normal in view `view`, as
-    view_taps.project_to_views and in_view; the cheap rejections first."""
+def _view_constants(cameras, parameters, view, size):
+    """What _projection reads of view `view` and of the parameters, as one tuple of scalars: read
+    once before a loop over points, as the compiler cannot tell that the loop's stores leave them."""
+    rotation = (
+        cameras[view, _ROTATION],
+        cameras[view, _ROTATION + 1],
+        cameras[view, _ROTATION + 2],
+        cameras[view, _ROTATION + 3],
+        cameras[view, _ROTATION + 4],
+        cameras[view, _ROTATION + 5],
+        cameras[view, _ROTATION + 6],
+        cameras[view, _ROTATION + 7],
+        cameras[view, _ROTATION + 8],
+    )
+    offset = cameras[view, _OFFSET], cameras[view, _OFFSET + 1], cameras[view, _OFFSET + 2]
+    centre = cameras[view, _CENTRE], cameras[view, _CENTRE + 1], cameras[view, _CENTRE + 2]
+    lens = parameters[_PERSPECTIVE] > 0, parameters[_SCALE], parameters[_PIXEL_WIDTH], np.float32(size)
+    tolerance = parameters[_FOOTPRINTS], parameters[_MAX_SLOPE], parameters[_OCCLUSION]
+    return rotation, offset, centre, lens, tolerance
+
+
+@_inlined
+def _projection(point, normal, constants):
+    """(seen from in front and inside the image, camera depth, pixel x, pixel y, cosine, tap depth
+    tolerance) of a surface point with unit normal in the view of `constants` (_view_constants), as
+    view_taps.project_to_views, in_view and tap_depth_tolerance. Without a branch on the point (the
+    projection's kind is the same for all), so that _project_texels' loop runs on vector
+    instructions; where the point is not seen, the other values are meaningless."""
+    rotation, offset, centre, lens, tolerance_terms = constants
+    perspective, scale, pixel_width, size = lens
+    footprints, max_slope, occlusion = tolerance_terms
     px, py, pz = point
     nx, ny, nz = normal
-    depth = _camera_axis(cameras, view, 2, px, py, pz)
-    if not depth > 0:
-        return False, depth, _ZERO, _ZERO, _ZERO, _ZERO
-    perspective = parameters[_PERSPECTIVE] > 0
+    camera_x = px * rotation[0] + py * rotation[1] + pz * rotation[2] - offset[0]
+    camera_y = px * rotation[3] + py * rotation[4] + pz * rotation[5] - offset[1]
+    depth = px * rotation[6] + py * rotation[7] + pz * rotation[8] - offset[2]
+    half = size / np.float32(2)
     if perspective:
-        centre = _CENTRE
-        to_centre = nx * cameras[view, centre] + ny * cameras[view, centre + 1] + nz * cameras[view, centre + 2]
+        to_centre = nx * centre[0] + ny * centre[1] + nz * centre[2]
         to_centre -= nx * px + ny * py + nz * pz
-    else:
-        to_centre = -_rotated(cameras, view, 2, nx, ny, nz)
-    if not to_centre > 0:  # the cosine's sign
-        return False, depth, _ZERO, _ZERO, _ZERO, _ZERO
-    scale, half = parameters[_SCALE], np.float32(size / 2)
-    camera_x = _camera_axis(cameras, view, 0, px, py, pz)
-    camera_y = _camera_axis(cameras, view, 1, px, py, pz)
-    if perspective:
         clamped = max(depth, np.float32(1e-8))
         x, y = camera_x / clamped * scale + half, camera_y / clamped * scale + half
-    else:
-        x, y = camera_x / scale * half + half, camera_y / scale * half + half
-    if not (x >= 0 and y >= 0 and x < size and y < size):
-        return False, depth, x, y, _ZERO, _ZERO
-    if perspective:
         distance = math.sqrt(camera_x * camera_x + camera_y * camera_y + depth * depth)
         cosine = to_centre / max(distance, np.float32(1e-12))
         footprint = depth / scale
     else:
-        cosine, footprint = to_centre, parameters[_PIXEL_WIDTH]
-    return cosine > 0, depth, x, y, cosine, footprint
+        to_centre = -(nx * rotation[6] + ny * rotation[7] + nz * rotation[8])
+        x, y = camera_x / scale * half + half, camera_y / scale * half + half
+        cosine, footprint = to_centre, pixel_width
+    seen = (depth > 0) & (to_centre > 0) & (cosine > 0) & (x >= 0) & (y >= 0) & (x < size) & (y < size)
+    # view_taps.tap_depth_tolerance: a tap within it of the point's depth sees the point's surface.
+    slope = min(math.sqrt(max(_ONE - cosine * cosine, _ZERO)) / cosine, max_slope)
+    tolerance = footprints * footprint * (_ONE + slope) + occlusion
+    return seen, depth, x, y, cosine, tolerance
+
+
+@_called
+def _projection_in_view(point, normal, view, cameras, parameters, size):
+    """_projection of one point in view `view`."""
+    return _projection(point, normal, _view_constants(cameras, parameters, view, size))
+
+
+@_called
+def _project_texels(count, surface, cameras, parameters, size, out):
+    """The _projection of the first `count` points of a chunk in every view: surface (6, chunk) holds
+    their points' and unit normals' coordinates by row (_POINT_X ...), out (V, 6, chunk) gets
+    (seen as 1 or 0, depth, x, y, cosine, tolerance) by row (_SEEN ...)."""
+    for view in range(cameras.shape[0]):
+        constants = _view_constants(cameras, parameters, view, size)
+        for index in range(count):
+            point = (surface[_POINT_X, index], surface[_POINT_Y, index], surface[_POINT_Z, index])
+            normal = (surface[_UNIT_NORMAL_X, index], surface[_UNIT_NORMAL_Y, index], surface[_UNIT_NORMAL_Z, index])
+            seen, depth, x, y, cosine, tolerance = _projection(point, normal, constants)
+            out[view, _SEEN, index] = _ONE if seen else _ZERO
+            out[view, _DEPTH, index], out[view, _X, index], out[view, _Y, index] = depth, x, y
+            out[view, _COSINE, index], out[view, _TOLERANCE, index] = cosine, tolerance
+
+
+@_inlined
+def _projected_pair(projections, view, index):
+    """Pair `index` of a chunk in view `view` as _projection gives it, from _project_texels' table."""
+    return (
+        projections[view, _SEEN, index] > 0,
+        projections[view, _DEPTH, index],
+        projections[view, _X, index],
+        projections[view, _Y, index],
+        projections[view, _COSINE, index],
+        projections[view, _TOLERANCE, index],
+    )
 
 
 @_inlined
@@ -191,11 +253,9 @@ def _normalise(texel, values, weight):
 def _add_pair(
     texel,
     view,
-    point,
-    normal,
+    projection,
     face,
     face_views,
-    cameras,
     parameters,
     images,
     surface_depth,
@@ -203,23 +263,21 @@ def _add_pair(
     values,
     weight,
 ):
-    """Tests the pair (texel, view) as the torch path does and adds its weighted sample to values and
-    weight, unless it is unseen (_UNSEEN) or, without accept_suspect, suspect (_SUSPECT)."""
+    """Tests the pair (texel, view), whose _projection is `projection`, as the torch path does and adds
+    its weighted sample to values and weight, unless it is unseen (_UNSEEN) or, without
+    accept_suspect, suspect (_SUSPECT)."""
     if face_views[face, view, _CULLED] > 0:  # every point of the face faces away from this view
         return _UNSEEN
     size = images.shape[1]
     half = np.float32(size / 2)
     perspective = parameters[_PERSPECTIVE] > 0
-    visible, depth, x, y, cosine, footprint = _projected(point, normal, view, cameras, parameters, size)
+    visible, depth, x, y, cosine, tolerance = projection
     if not visible:
         return _UNSEEN
 
     shifted_x, shifted_y = x - _HALF, y - _HALF
     col, row = _floor(shifted_x), _floor(shifted_y)
     fx, fy = shifted_x - np.float32(col), shifted_y - np.float32(row)
-    # view_taps.tap_depth_tolerance: a tap within it of the point's depth sees the point's surface.
-    slope = min(math.sqrt(max(_ONE - cosine * cosine, _ZERO)) / cosine, parameters[_MAX_SLOPE])
-    tolerance = parameters[_FOOTPRINTS] * footprint * (_ONE + slope) + parameters[_OCCLUSION]
     # The taps' depths; rows and columns -1 .. size are in the padded surface depth (inf off the image).
     depth0, depth1 = surface_depth[view, row + 1, col + 1], surface_depth[view, row + 1, col + 2]
     depth2, depth3 = surface_depth[view, row + 2, col + 1], surface_depth[view, row + 2, col + 2]
@@ -236,9 +294,9 @@ def _add_pair(
         occlusion = parameters[_OCCLUSION]
         if (
             _in_front_of_face(depth0, -fx, -fy, depth, plane, occlusion, perspective)
-            or _in_front_of_face(depth1, 1 - fx, -fy, depth, plane, occlusion, perspective)
-            or _in_front_of_face(depth2, -fx, 1 - fy, depth, plane, occlusion, perspective)
-            or _in_front_of_face(depth3, 1 - fx, 1 - fy, depth, plane, occlusion, perspective)
+            or _in_front_of_face(depth1, _ONE - fx, -fy, depth, plane, occlusion, perspective)
+            or _in_front_of_face(depth2, -fx, _ONE - fy, depth, plane, occlusion, perspective)
+            or _in_front_of_face(depth3, _ONE - fx, _ONE - fy, depth, plane, occlusion, perspective)
         ):
             return _SUSPECT
     view_weight = _power(cosine, parameters[_ALPHA])
@@ -275,43 +333,54 @@ def _gather_unsuspected(
     """Every texel against every view: sets values (T, C) and weight (T,) to the sums over the seen
     pairs that no tap shows an occluder for and bit view % 8 of suspect[texel, view // 8] for the
     others; a texel left with no suspect has its final value: it is divided by its weight here
-    (_normalise), the others after their suspects' rays."""
-    for texel in numba.prange(corners.shape[0]):
-        for channel in range(values.shape[1]):
-            values[texel, channel] = _ZERO
-        weight[texel] = _ZERO
-        for byte in range(suspect.shape[1]):
-            suspect[texel, byte] = 0
-        point = _interpolated(texel, corners, barycentrics, vertices)
-        normal = _unit_normal(texel, corners, barycentrics, vertices, vertex_normals)
-        for view in range(cameras.shape[0]):
-            outcome = _add_pair(
-                texel,
-                view,
-                point,
-                normal,
-                face_of_texel[texel],
-                face_views,
-                cameras,
-                parameters,
-                images,
-                surface_depth,
-                False,
-                values,
-                weight,
-            )
-            if outcome == _SUSPECT:
-                suspect[texel, view // 8] |= np.uint8(1 << (view % 8))
-        # A suspect view whose weight could not move the texel's value by _NEGLIGIBLE of the value
-        # range gets no ray, and is left out (view_taps.NEGLIGIBLE_VIEW_WEIGHT).
-        if _any_suspect(suspect, texel):
-            for view in range(cameras.shape[0]):
-                if suspect[texel, view // 8] & np.uint8(1 << (view % 8)):
-                    cosine = _projected(point, normal, view, cameras, parameters, images.shape[1])[4]
-                    if _power(cosine, parameters[_ALPHA]) < parameters[_NEGLIGIBLE] * weight[texel]:
-                        suspect[texel, view // 8] &= ~np.uint8(1 << (view % 8))
-        if not _any_suspect(suspect, texel):
-            _normalise(texel, values, weight)
+    (_normalise), the others after their suspects' rays. Texels go in chunks of _CHUNK_TEXELS:
+    their projections first, all of them, then their pairs one by one."""
+    num_texels, num_views, size = corners.shape[0], cameras.shape[0], images.shape[1]
+    for chunk in numba.prange((num_texels + _CHUNK_TEXELS - 1) // _CHUNK_TEXELS):
+        first = chunk * _CHUNK_TEXELS
+        count = min(_CHUNK_TEXELS, num_texels - first)
+        surface = np.empty((_SURFACE_ROWS, _CHUNK_TEXELS), np.float32)
+        projections = np.empty((num_views, _PROJECTION_ROWS, _CHUNK_TEXELS), np.float32)
+        for index in range(count):
+            texel = first + index
+            point = _interpolated(texel, corners, barycentrics, vertices)
+            normal = _unit_normal(texel, corners, barycentrics, vertices, vertex_normals)
+            surface[_POINT_X, index], surface[_POINT_Y, index], surface[_POINT_Z, index] = point
+            surface[_UNIT_NORMAL_X, index], surface[_UNIT_NORMAL_Y, index], surface[_UNIT_NORMAL_Z, index] = normal
+        _project_texels(count, surface, cameras, parameters, size, projections)
+        for index in range(count):
+            texel = first + index
+            for channel in range(values.shape[1]):
+                values[texel, channel] = _ZERO
+            weight[texel] = _ZERO
+            for byte in range(suspect.shape[1]):
+                suspect[texel, byte] = 0
+            for view in range(num_views):
+                outcome = _add_pair(
+                    texel,
+                    view,
+                    _projected_pair(projections, view, index),
+                    face_of_texel[texel],
+                    face_views,
+                    parameters,
+                    images,
+                    surface_depth,
+                    False,
+                    values,
+                    weight,
+                )
+                if outcome == _SUSPECT:
+                    suspect[texel, view // 8] |= np.uint8(1 << (view % 8))
+            # A suspect view whose weight could not move the texel's value by _NEGLIGIBLE of the value
+            # range gets no ray, and is left out (view_taps.NEGLIGIBLE_VIEW_WEIGHT).
+            if _any_suspect(suspect, texel):
+                for view in range(num_views):
+                    if suspect[texel, view // 8] & np.uint8(1 << (view % 8)):
+                        cosine = projections[view, _COSINE, index]
+                        if _power(cosine, parameters[_ALPHA]) < parameters[_NEGLIGIBLE] * weight[texel]:
+                            suspect[texel, view // 8] &= ~np.uint8(1 << (view % 8))
+            if not _any_suspect(suspect, texel):
+                _normalise(texel, values, weight)
 
 
 def _suspect_pairs(suspect, flagged, corners, barycentrics, vertices, cameras):
@@ -374,11 +443,9 @@ def _add_pairs(
             _add_pair(
                 texel,
                 views[pair],
-                point,
-                normal,
+                _projection_in_view(point, normal, views[pair], cameras, parameters, images.shape[1]),
                 face_of_texel[texel],
                 face_views,
-                cameras,
                 parameters,
                 images,
                 surface_depth,
@@ -483,9 +550,10 @@ _face_views_kernel = compiled(
     _face_views,
     parallel=True,
 )
-# Runs of the unblocked suspect pairs that _add_pairs adds in parallel, and texels per chunk of the main pass.
+# Runs of the unblocked suspect pairs that _add_pairs adds in parallel, and chunks of the main pass
+# that its threads take at a time.
 _RUNS = 64
-_TEXELS_PER_CHUNK = 4096
+_CHUNKS_PER_TAKE = 64
 
 
 class CompiledGather:
@@ -528,9 +596,9 @@ class CompiledGather:
         texel_atlas, keyframe = (corners, barycentrics, face_of_texel), (vertices, vertex_normals, self.face_views)
         pixels = (cameras, parameters, images, self.surface_depth)
 
-        # Texels in chunks that the threads take in turn: their work varies over the atlas (a static
-        # split in halves left one of two threads waiting a quarter of the time).
-        with numba.parallel_chunksize(_TEXELS_PER_CHUNK):
+        # Chunks that the threads take in turn: their work varies over the atlas (a static split in
+        # halves left one of two threads waiting a quarter of the time).
+        with numba.parallel_chunksize(_CHUNKS_PER_TAKE):
             _gather_unsuspected_kernel(*texel_atlas, *keyframe, *pixels, values, weight, self.suspect)
         flagged = np.flatnonzero(self.suspect)
         texels, pair_views, points, depths = _suspect_pairs_kernel(
