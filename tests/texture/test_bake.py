@@ -258,18 +258,25 @@ def test_interruption_stops_the_bake():
         bake_keyframe_textures(views, images, 16)
 
 
-def test_borrowing_in_chunks_of_texels_gives_every_keyframe_its_nearest_seen_value(monkeypatch):
-    """The nearest-keyframe search goes a few texels at a time (here 2 per chunk of 7 entries); every
-    unseen texel must still get the value of the keyframe nearest in time that saw it."""
-    monkeypatch.setattr(bake, "BORROW_CHUNK_ENTRIES", 7)
+@pytest.mark.parametrize("form", ["compiled", "torch"])
+def test_borrowing_gives_every_keyframe_its_nearest_seen_value(monkeypatch, form):
+    """Compiled (texture.bake_kernel) or in torch, whose search goes a few texels at a time (here 2 per
+    chunk of 7 entries): every unseen texel must get the value of the keyframe nearest in time that
+    saw it, as nearest_seen_keyframe says, and nothing else may change."""
+    if form == "torch":
+        monkeypatch.setattr(bake, "_bake_kernel", lambda: None)
+        monkeypatch.setattr(bake, "BORROW_CHUNK_ENTRIES", 7)
     generator = torch.Generator().manual_seed(3)
-    frames = torch.tensor([0, 3, 4, 9])
+    frames = torch.tensor([0, 3, 6, 9, 11, 12])
     flat_size, texels = 40, torch.tensor([1, 2, 5, 8, 13, 21, 22, 30, 34, 39])
-    seen = torch.rand(4, texels.numel(), generator=generator) > 0.5
+    seen = torch.rand(6, texels.numel(), generator=generator) > 0.5
     seen[:, 0] = False  # seen by no keyframe: left alone
-    textures = torch.zeros(4, flat_size, 3)
-    coverage = torch.full((4, flat_size), COVERAGE_FILLED)
-    for k in range(4):
+    seen[:, 1] = True  # seen by all
+    seen[:, 2] = torch.tensor([False, True, False, False, True, False])  # runs of unseen between and after
+    seen[:, 3] = torch.tensor([True, False, True, False, False, True])  # ties: keyframes 1 and 3 take the earlier
+    textures = torch.zeros(6, flat_size, 3)
+    coverage = torch.full((6, flat_size), COVERAGE_FILLED)
+    for k in range(6):
         textures[k, texels[seen[k]]] = torch.rand(int(seen[k].sum()), 3, generator=generator)
         coverage[k, texels[seen[k]]] = COVERAGE_SEEN
     before = textures.clone()
@@ -277,7 +284,7 @@ def test_borrowing_in_chunks_of_texels_gives_every_keyframe_its_nearest_seen_val
     borrow_from_nearest_keyframes(textures, coverage, seen, frames, texels)
 
     source = nearest_seen_keyframe(seen, frames)
-    for k in range(4):
+    for k in range(6):
         for column, texel in enumerate(texels.tolist()):
             if seen[k, column]:
                 assert coverage[k, texel] == COVERAGE_SEEN and torch.equal(textures[k, texel], before[k, texel])
@@ -286,6 +293,9 @@ def test_borrowing_in_chunks_of_texels_gives_every_keyframe_its_nearest_seen_val
                 assert torch.equal(textures[k, texel], before[int(source[k, column]), texel])
             else:
                 assert coverage[k, texel] == COVERAGE_FILLED and not bool(textures[k, texel].any())
+    off_charts = torch.ones(flat_size, dtype=torch.bool)
+    off_charts[texels] = False
+    assert not bool(textures[:, off_charts].any()) and bool((coverage[:, off_charts] == COVERAGE_FILLED).all())
 
 
 def test_progress_previews_are_at_most_512_texels_high():

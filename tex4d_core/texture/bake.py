@@ -148,8 +148,7 @@ def write_keyframe(
     `texels`, into its flat texture (S*S, 3) (values clamped to 0..1), coverage (S*S,) and seen mask
     (T,) (weight > 0)."""
     arrays = (values, weight, texels, texture, coverage, seen)
-    readable = all(tensor.device.type == "cpu" and tensor.is_contiguous() for tensor in arrays)
-    kernel = _bake_kernel() if readable and texture.dtype == coverage.dtype == values.dtype == torch.float32 else None
+    kernel = _bake_kernel() if _kernel_can_write(arrays, (values, texture, coverage)) else None
     if kernel is None:
         seen.copy_(weight > 0)
         texture.index_copy_(0, texels, values.clamp(0.0, 1.0).to(texture.dtype))
@@ -167,6 +166,12 @@ def write_keyframe(
     )
 
 
+def _kernel_can_write(arrays: tuple[torch.Tensor, ...], floats: tuple[torch.Tensor, ...]) -> bool:
+    """Whether bake_kernel's loops take these arrays as they are: contiguous on the CPU, the floats float32."""
+    readable = all(tensor.device.type == "cpu" and tensor.is_contiguous() for tensor in arrays)
+    return readable and all(tensor.dtype == torch.float32 for tensor in floats)
+
+
 def _bake_kernel():
     """The texture.bake_kernel module, or None where numba cannot be loaded."""
     return kernel_module("texture.bake_kernel")
@@ -178,8 +183,21 @@ def borrow_from_nearest_keyframes(
     """Every chart texel that keyframe k did not see but another did takes, in textures (K, S*S, 3),
     the value of the keyframe nearest in time that saw it (nearest_seen_keyframe), and
     COVERAGE_BORROWED in coverage (K, S*S). seen (K, T) are the keyframes' seen masks of the chart
-    texels `texels` (T,) (flat indices). Only the texels seen by some keyframes but not all need it,
-    and they go in chunks, so the search holds a few MB however many keyframes there are."""
+    texels `texels` (T,) (flat indices). On the CPU, one compiled pass over the texels; in torch, only
+    the texels seen by some keyframes but not all, in chunks, so that the search holds a few MB
+    however many keyframes there are."""
+    arrays = (textures, coverage, seen, frames, texels)
+    kernel = _bake_kernel() if _kernel_can_write(arrays, (textures, coverage)) else None
+    if kernel is not None:
+        kernel.borrow_from_nearest(
+            seen.numpy(),
+            frames.long().numpy(),
+            texels.numpy(),
+            np.float32(COVERAGE_BORROWED),
+            textures.numpy(),
+            coverage.numpy(),
+        )
+        return
     num_keyframes, flat_size = textures.shape[0], textures.shape[1]
     flat_textures, flat_coverage = textures.view(-1, textures.shape[-1]), coverage.view(-1)
     partly_seen = (seen.any(dim=0) & ~seen.all(dim=0)).nonzero()[:, 0]
