@@ -124,3 +124,21 @@ def test_kernels_load_from_the_cache_under_whatever_name_the_pack_is_imported(tm
         )
         assert run.returncode == 0, run.stderr[-2000:]
     assert len(list((tmp_path / "cache").glob("kernels-*"))) == 2
+
+
+def test_kernels_start_loading_on_a_background_thread_once():
+    """start_loading_kernels (called while xatlas runs in its child process) imports numba and the
+    rasteriser's kernel module on a thread of its own, once per process: in a fresh interpreter, the
+    module is there after that thread ends, and a second call starts no other thread."""
+    script = (
+        f"import sys, threading; sys.path.insert(0, {str(REPO_ROOT)!r})\n"
+        "from tex4d_core import cpu_threads\n"
+        "assert 'numba' not in sys.modules\n"
+        "cpu_threads.start_loading_kernels(); cpu_threads.start_loading_kernels()\n"
+        "loaders = [t for t in threading.enumerate() if t.name == 'tex4d-kernels']\n"
+        "assert len(loaders) == 1 and loaders[0].daemon, loaders\n"
+        "loaders[0].join(600)\n"
+        "assert 'tex4d_core.views.raster_kernel' in sys.modules\n"
+    )
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]

@@ -23,6 +23,7 @@ import functools
 import hashlib
 import importlib
 import os
+import threading
 import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -96,6 +97,16 @@ def map_on_workers(
         while pending:
             finish_first()
     return results
+
+
+@functools.cache
+def start_loading_kernels() -> None:
+    """Loads numba and the first kernel module that the pipeline needs (the G-buffers' rasteriser) on
+    a daemon thread, once per process: for a caller about to wait on a child process. numba's
+    first load takes most of a second (numba checks for BLAS by importing scipy.linalg), and it
+    then runs while the caller's thread waits, without the GIL; a thread that imports the module
+    meanwhile waits for it at the import lock."""
+    threading.Thread(target=kernel_module, args=("views.raster_kernel",), name="tex4d-kernels", daemon=True).start()
 
 
 def kernel_module(name: str) -> ModuleType | None:

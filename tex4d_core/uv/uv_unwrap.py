@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from .. import host_hooks
+from ..cpu_threads import start_loading_kernels
 from ..errors import Tex4DInputError
 from ..mesh import MeshSequence, weld_vertices
 from .grid_atlas import grid_atlas
@@ -250,6 +251,7 @@ def run_xatlas(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions)
         started = time.monotonic()
         with open(log_path, "wb") as log:
             process = _launch_worker([sys.executable, str(WORKER), request, result], log)
+            start_loading_kernels()
             try:
                 while process.poll() is None:
                     host_hooks.check_interrupted()
