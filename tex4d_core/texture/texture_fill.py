@@ -112,7 +112,7 @@ def pull_push_in_place(image: torch.Tensor, plan: PullPushPlan) -> None:
 
 def _sampled(table: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """(C, n) texel values -> (C, m): the sums of the values at the taps (m, 4) times their weights (m, 4)."""
-    values = table[:, taps.reshape(-1)].view(table.shape[0], -1, 4)
+    values = table.index_select(1, taps.reshape(-1)).view(table.shape[0], -1, 4)
     return (values * weights).sum(-1)
 
 
