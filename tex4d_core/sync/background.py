@@ -24,6 +24,7 @@ class SharedBackgroundMix:
     mean keeps the state finite there.)"""
 
     pixel: torch.Tensor  # (M,) int64 (k * h + i) * w + j of those pixels
+    view_pixel: torch.Tensor  # (V * M,) int64 v * K * h * w + pixel: each view's row of each of those pixels
     weights: torch.Tensor  # (V, M) float32 share of each view's prediction, summing to 1 over the views
 
 
@@ -32,16 +33,20 @@ def shared_background_mix(mask: torch.Tensor) -> SharedBackgroundMix:
     background = (~mask).float()
     count = background.sum(dim=0)
     pixel = ((count > 0) & (count < mask.shape[0])).reshape(-1).nonzero()[:, 0]
-    return SharedBackgroundMix(pixel, background.flatten(1)[:, pixel] / count.reshape(-1)[pixel])
+    views = torch.arange(mask.shape[0], device=mask.device)
+    view_pixel = (views[:, None] * count.numel() + pixel).reshape(-1)
+    return SharedBackgroundMix(pixel, view_pixel, background.flatten(1)[:, pixel] / count.reshape(-1)[pixel])
 
 
 def shared_background_x0(x0_views: torch.Tensor, mix: SharedBackgroundMix) -> torch.Tensor:
     """(V, K, C, h, w) predictions -> (K, h, w, C) channel-last x0 of the shared background."""
-    x0 = x0_views.mean(dim=0).permute(0, 2, 3, 1).contiguous()  # reduce in the views' own layout, then transpose
-    # a view, not a copy, of channel-last predictions (the sampler's); rows of C values gather fast
-    pixels = x0_views.permute(0, 1, 3, 4, 2).flatten(1, 3)
-    picked = pixels.index_select(1, mix.pixel)  # (V, M, C)
-    x0.view(-1, x0.shape[-1])[mix.pixel] = torch.einsum("vmc,vm->mc", picked, mix.weights.to(picked.dtype))
+    num_views, channels = x0_views.shape[0], x0_views.shape[2]
+    # Views, not copies, of channel-last predictions (the sampler's): the mean reads them in their
+    # own layout, and their pixels are rows of C values, which gather fast.
+    pixels = x0_views.permute(0, 1, 3, 4, 2)
+    x0 = pixels.mean(dim=0).contiguous()
+    picked = pixels.reshape(-1, channels).index_select(0, mix.view_pixel).view(num_views, -1, channels)
+    x0.view(-1, channels)[mix.pixel] = torch.einsum("vmc,vm->mc", picked, mix.weights.to(picked.dtype))
     return x0
 
 
