@@ -84,7 +84,9 @@ def test_schedule_is_diffusers_ddim_on_the_i2vgen_xl_config():
         expected = scheduler.step(velocity, t, sample).prev_sample.double()
         (a, s), (a_next, s_next) = schedule.coefficients(i), schedule.coefficients(i + 1)
         clean = x0_from_prediction(velocity.double(), sample.double(), a, s, "v_prediction")
-        assert torch.allclose(a_next * clean + s_next * (sample.double() - a * clean) / s, expected, atol=1e-5)
+        # diffusers keeps alpha_bar in float32: at t = 1, 1 - alpha_bar is 4.4e-5, and its rounding (1.7e-7
+        # with torch 2.13 on an AVX2 CPU) moves sqrt(1 - alpha_bar) by 0.2 %, the last step by up to 4e-5
+        assert torch.allclose(a_next * clean + s_next * (sample.double() - a * clean) / s, expected, atol=1e-4)
 
 
 def test_the_released_adapter_gets_the_sd15_controlnet_channels_and_the_paper_shape_sizes():
