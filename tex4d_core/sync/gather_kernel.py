@@ -4,10 +4,10 @@ The same computation as the torch path of sync.depth_tested_gather, pair by pair
 its (pairs, ...) temporaries: one parallel pass over the texels interpolates each texel's surface
 point and normal, projects it into every view (a chunk of texels at a time, on vector
 instructions), tests its four bilinear taps against the G-buffer's depth and accumulates the
-cos^alpha-weighted samples of the pairs that no tap shows an occluder for; it also clears the texel's sums first and divides those of texels without suspects (no
-separate passes over the texels). The few pairs whose taps do (suspects) are listed for the
-occlusion ray, those that the ray finds unblocked are added afterwards, and only then are their
-texels divided.
+cos^alpha-weighted samples of the pairs that no tap shows an occluder for; it also clears the
+texel's sums first and divides those of texels without suspects (no separate passes over the
+texels). The few pairs whose taps do (suspects) are listed for the occlusion ray, those that the
+ray finds unblocked are added afterwards, and only then are their texels divided.
 
 Imported only where the CPU path runs (numba is slow to load and may be missing); compiled and
 cached as cpu_threads.compiled says.
